@@ -1,0 +1,102 @@
+"""``offroad-sim`` command line: thin wrappers that parse, call the library and print.
+
+Exit codes: 0 success, 2 bad input (the message names the field), 1 failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+
+from offroad_sim.world.scenario import SHADOW_MODES, ScenarioError
+
+
+class InputError(ValueError):
+    """Bad command-line input."""
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.snapshot import render_snapshot
+
+    info = render_snapshot(
+        args.scenario,
+        args.seed,
+        args.out,
+        width=args.width,
+        height=args.height,
+        at_m=args.at_m,
+        shadows=args.shadows,
+    )
+    hist = ", ".join(f"{k} {v:.0%}" for k, v in info["class_histogram"].items() if v > 0)
+    print(f"wrote {', '.join(info['files'])} to {args.out} ({hist})")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.bench import run_benchmark
+
+    result = run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
+    print(json.dumps(result["summary"], indent=2))
+    return 0
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="offroad-sim",
+        description="Closed-loop, headless MuJoCo test bed for camera-based off-road navigation.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("render", help="render one frame of a world and write its pictures")
+    p.add_argument("--scenario", default="trail_easy", help="shipped scenario name or a .yaml path")
+    p.add_argument("--seed", type=_seed, default=0, help="world seed (non-negative integer)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--width", type=int, default=256, help="image width [px] (16..2048)")
+    p.add_argument("--height", type=int, default=256, help="image height [px] (16..2048)")
+    p.add_argument(
+        "--at-m", type=float, default=None, help="camera position along the trail [m] (default: start)"
+    )
+    p.add_argument(
+        "--shadows", choices=SHADOW_MODES, default=None, help="override the scenario's shadow mode"
+    )
+    p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
+    p.add_argument("--scenario", default="trail_easy")
+    p.add_argument("--repeats", type=int, default=30, help="frames timed per configuration")
+    p.add_argument("--out", default="bench.json", help="JSON output path")
+    p.add_argument("--quick", action="store_true", help="fewer configurations and repeats (smoke test)")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except (ScenarioError, InputError, ValueError, FileNotFoundError) as err:
+        print(f"offroad-sim {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as err:  # a failure, not bad input
+        print(f"offroad-sim {args.command}: failed: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Evaluation: episode runner, benchmarks, plots and reports."""

@@ -1,0 +1,101 @@
+"""Speed benchmark: physics steps per second and milliseconds per rendered frame.
+
+Timings are medians over repeated runs, measured in one process; ``offroad-sim bench`` prints
+them and writes JSON. Targets belong here, never in tests (shared machines are noisy).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from offroad_sim.io import write_json
+from offroad_sim.sim.simulation import Simulation, camera_spec_for
+from offroad_sim.world import generate_world
+
+SIZES = (64, 128, 256)
+SHADOWS = ("baked", "realtime", "off")
+
+
+def _median_ms(fn, repeats: int) -> float:
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
+def _drive_ahead(sim: Simulation) -> None:
+    """Puts the vehicle 20 m along the trail so the camera looks at a typical view."""
+    from offroad_sim.world import Pose2
+
+    sim.reset(Pose2(*sim.world.trail.point_at(20.0)))
+
+
+def run_benchmark(
+    scenario: str = "trail_easy",
+    *,
+    seed: int = 0,
+    repeats: int = 30,
+    out: str | Path | None = None,
+    quick: bool = False,
+) -> dict:
+    """Measures and returns ``{"config", "physics", "render", "summary"}``; writes JSON to ``out``."""
+    sizes = (128,) if quick else SIZES
+    shadows = ("baked",) if quick else SHADOWS
+    repeats = min(repeats, 5) if quick else repeats
+    world = generate_world(scenario, seed)
+
+    sim = Simulation(world, camera_spec_for(world, 128, 128))
+    sim.apply_action(0.0, 0.6)
+    n_steps = 200 if quick else 2000
+    t0 = time.perf_counter()
+    sim.step(n_steps * sim.model.opt.timestep)
+    physics_sps = n_steps / (time.perf_counter() - t0)
+    sim.close()
+
+    rows = []
+    jobs = [(s, sh) for sh in shadows for s in sizes]
+    for size, mode in tqdm(jobs, desc="render configurations", unit="cfg"):
+        sim = Simulation(world, camera_spec_for(world, size, size), shadows=mode)
+        _drive_ahead(sim)
+        rgb = _median_ms(lambda sim=sim: sim.render_front(depth=False, labels=False), repeats)
+        full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
+        rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
+        sim.close()
+
+    key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
+    result = {
+        "config": {
+            "scenario": scenario,
+            "seed": seed,
+            "repeats": repeats,
+            "machine": platform.machine(),
+            "cpus": os.cpu_count(),
+            "mujoco_gl": os.environ.get("MUJOCO_GL"),
+            "physics_dt_s": 0.005,
+        },
+        "physics": {"steps_per_s": physics_sps, "realtime_factor": physics_sps * 0.005},
+        "render": rows,
+        "summary": {
+            "physics_steps_per_s": round(physics_sps, 1),
+            "rgb_depth_labels_128px_baked_shadows_ms": round(key["rgb_depth_labels_ms"], 2),
+            "target_ms": 15.0,
+            "meets_target": key["rgb_depth_labels_ms"] <= 15.0,
+            "table": [
+                f"{r['size_px']:>4d}px shadows={r['shadows']:<8s} rgb {r['rgb_ms']:6.2f} ms  rgb+depth+labels {r['rgb_depth_labels_ms']:6.2f} ms"
+                for r in rows
+            ],
+        },
+    }
+    if out is not None:
+        write_json(out, result)
+    return result

@@ -1,0 +1,88 @@
+"""Atomic file output: every file is written to a temporary sibling, then renamed into place."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Calls ``write(tmp_path)`` and renames the result to ``path``; no partial file on failure."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if np.isfinite(v) else None
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Writes ``data`` as indented JSON (numpy values converted, NaN/inf as null)."""
+    text = json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n"
+    return atomic_write(path, lambda p: p.write_text(text))
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Writes an RGB (H, W, 3) or grey (H, W) uint8 image as PNG."""
+    import cv2
+
+    img = np.ascontiguousarray(image)
+    if img.ndim == 3:
+        img = img[..., ::-1]  # OpenCV writes BGR
+
+    def write(p: Path) -> None:
+        ok, buf = cv2.imencode(".png", img)
+        if not ok:
+            raise OSError(f"could not encode {path} as PNG")
+        p.write_bytes(buf.tobytes())
+
+    return atomic_write(path, write)
+
+
+def write_npy(path: str | Path, array: np.ndarray) -> Path:
+    """Writes a numpy array (.npy)."""
+
+    def write(p: Path) -> None:
+        with open(p, "wb") as fh:
+            np.save(fh, array)
+
+    return atomic_write(path, write)
+
+
+def save_figure(path: str | Path, fig: Any, dpi: int = 120) -> Path:
+    """Saves a matplotlib figure as PNG atomically and closes it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        return atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight", format="png"))
+    finally:
+        plt.close(fig)

@@ -1,0 +1,1 @@
+"""Perception: segmentation models, data, augmentation, metrics, training and checkpoints."""

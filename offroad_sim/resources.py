@@ -1,0 +1,25 @@
+"""Locates the shipped data folders (``assets/``, ``envs/``, ``policies/``).
+
+In a wheel they live under ``offroad_sim/_data/`` (mapped at build time, see pyproject.toml); in a
+source checkout or editable install they are the top-level folders of the repository.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+_DATA_DIRS = ("assets", "envs", "policies")
+
+
+def data_dir(name: str) -> Path:
+    """Returns the folder of shipped data ``name`` (one of assets, envs, policies)."""
+    if name not in _DATA_DIRS:
+        raise ValueError(f"unknown data folder {name!r}; allowed: {', '.join(_DATA_DIRS)}")
+    packaged = Path(str(resources.files("offroad_sim"))) / "_data" / name
+    if packaged.is_dir():
+        return packaged
+    source = Path(__file__).resolve().parent.parent / name
+    if source.is_dir():
+        return source
+    raise FileNotFoundError(f"offroad-sim data folder {name!r} not found (looked in {packaged} and {source})")

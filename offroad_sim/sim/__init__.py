@@ -1,0 +1,1 @@
+"""MuJoCo side: model building, vehicle physics, cameras, rendering and ground-truth labels."""

@@ -1,0 +1,65 @@
+"""Parameters of the traversability step, in one frozen dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from offroad_sim.vehicle import CORRIDOR, StoppingCorridor
+
+
+@dataclass(frozen=True)
+class TraversabilityConfig:
+    """Every threshold and size used by ``estimate`` and its parts.
+
+    Attributes:
+        min_trail_pixels: fewest trail pixels (rough + smooth) for presence, for the heading's mask
+            (smooth trail alone, else all trail) and for the path's main region [px].
+        path_degree: degree of the centre-line polynomial col = p(row).
+        include_puddle_in_path: count puddle pixels as trail when finding the path's main region.
+        min_row_pixels: rows of the main region with fewer pixels are left out of the fit [px].
+        min_path_rows: fewest usable rows for a path (>= 2); the degree drops to ``rows - 1`` when
+            there are fewer than ``path_degree + 1`` rows.
+        near_field_m: ground distance ahead of the rear axle [m] that bounds the image rows (flat
+            ground) of the near band, where the surface classes under the path are counted.
+        grid_cell_m: side of a local ground-grid cell [m].
+        grid_x_max_m: far edge of the ground grid ahead of the rear axle [m] (the near edge is 0).
+        grid_y_half_m: half width of the ground grid, to each side [m].
+        far_limit_m: pixels with planar depth at or beyond this are ignored by the hazard test [m].
+        clearance_height_m: with depth, points at or above this height over the ground block nothing
+            (overhanging canopies) [m].
+        min_hazard_hits: fewest non-traversable pixels, summed over a cell's neighbourhood inside the
+            stopping corridor, for the cell to count as a hazard (rejects single noisy pixels).
+        hazard_cluster_cells: radius of that neighbourhood in cells (1 = 3 x 3 cells).
+        hazard_min_confidence: non-traversable pixels with confidence below this are not counted as
+            hazard hits (only when a confidence map is given).
+        corridor: the stopping corridor tested for hazards.
+    """
+
+    min_trail_pixels: int = 20
+    path_degree: int = 2
+    include_puddle_in_path: bool = False
+    min_row_pixels: int = 2
+    min_path_rows: int = 3
+    near_field_m: float = 8.0
+    grid_cell_m: float = 0.2
+    grid_x_max_m: float = 15.0
+    grid_y_half_m: float = 3.0
+    far_limit_m: float = 30.0
+    clearance_height_m: float = 2.0
+    min_hazard_hits: int = 4
+    hazard_cluster_cells: int = 1
+    hazard_min_confidence: float = 0.0
+    corridor: StoppingCorridor = CORRIDOR
+
+    def __post_init__(self) -> None:
+        if self.path_degree < 0:
+            raise ValueError(f"path_degree must be >= 0, got {self.path_degree}")
+        if self.min_path_rows < 2:
+            raise ValueError(f"min_path_rows must be >= 2, got {self.min_path_rows}")
+        if self.grid_cell_m <= 0.0 or self.grid_x_max_m <= 0.0 or self.grid_y_half_m <= 0.0:
+            raise ValueError("ground-grid sizes must be positive")
+        if self.hazard_cluster_cells < 0:
+            raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
+
+
+DEFAULT_CONFIG = TraversabilityConfig()

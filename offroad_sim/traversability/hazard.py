@@ -1,0 +1,163 @@
+"""Near-field hazard: non-traversable pixels on a local ground grid inside the stopping corridor."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from offroad_sim.classes import NON_TRAVERSABLE_LUT, SKY, TRAVERSABLE_LUT
+from offroad_sim.geometry import CameraSpec
+from offroad_sim.traversability.config import DEFAULT_CONFIG, TraversabilityConfig
+from offroad_sim.traversability.labels import as_label_map, class_mask
+
+
+@dataclass(frozen=True, eq=False)
+class GroundGrid:
+    """Pixel hits per ground cell in the vehicle frame (x forward, y left, origin under the rear axle).
+
+    Cell ``[ix, iy]`` covers ``x in x_min_m + cell_m * [ix, ix + 1)`` and
+    ``y in y_min_m + cell_m * [iy, iy + 1)``; ``iy`` grows to the left.
+
+    Attributes:
+        cell_m: cell side [m].
+        x_min_m: near edge of the grid [m].
+        y_min_m: right edge of the grid (most negative y) [m].
+        non_traversable: (nx, ny) int counts of non-traversable pixels (confident ones only when a
+            confidence threshold applies).
+        traversable: (nx, ny) int counts of traversable pixels.
+    """
+
+    cell_m: float
+    x_min_m: float
+    y_min_m: float
+    non_traversable: np.ndarray
+    traversable: np.ndarray
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the grid [m]."""
+        nx, ny = self.non_traversable.shape
+        return (
+            self.x_min_m,
+            self.x_min_m + nx * self.cell_m,
+            self.y_min_m,
+            self.y_min_m + ny * self.cell_m,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class NearFieldHazard:
+    """Outcome of the near-field hazard test.
+
+    Attributes:
+        detected: True when a hazard cell lies inside the stopping corridor.
+        distance_m: distance ahead of the front bumper [m] of the nearest non-traversable pixel in a
+            hazard cell; ``inf`` when nothing was detected.
+        corridor_length_m: corridor length used, ahead of the front bumper [m].
+        grid: the local ground grid.
+    """
+
+    detected: bool
+    distance_m: float
+    corridor_length_m: float
+    grid: GroundGrid
+
+
+@lru_cache(maxsize=16)
+def _pixel_geometry(camera: CameraSpec) -> tuple[np.ndarray, ...]:
+    """Raveled float32 per-pixel ray x, y, z components (vehicle frame, unit camera z) and flat-ground x, y [m].
+
+    Flat-ground coordinates are NaN above the horizon.
+    """
+    rows, cols = np.mgrid[0 : camera.height, 0 : camera.width]
+    ground = camera.ground_points(rows.ravel() + 0.5, cols.ravel() + 0.5)
+    rays = camera.rays_vehicle.reshape(-1, 3)
+    arrays = tuple(
+        np.ascontiguousarray(a, dtype=np.float32)
+        for a in (rays[:, 0], rays[:, 1], rays[:, 2], ground[:, 0], ground[:, 1])
+    )
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+def near_field_hazard(
+    labels: np.ndarray,
+    camera: CameraSpec,
+    *,
+    speed_mps: float = 0.0,
+    depth: np.ndarray | None = None,
+    confidence: np.ndarray | None = None,
+    config: TraversabilityConfig = DEFAULT_CONFIG,
+) -> NearFieldHazard:
+    """Bins labelled pixels on the ground and tests the stopping corridor for non-traversable hits.
+
+    Pixels are placed with ``camera.backproject`` when ``depth`` (planar, metres) is given, else on
+    the flat ground (``camera.ground_points``). Sky pixels, pixels with depth outside
+    (0, ``far_limit_m``), points higher than ``clearance_height_m`` (with depth) and pixels off the grid
+    are skipped. A cell is a hazard when it holds a
+    non-traversable pixel inside the corridor and its neighbourhood (``hazard_cluster_cells``) holds
+    at least ``min_hazard_hits`` of them. Corridor parts beyond ``grid_x_max_m`` are not seen.
+
+    Args:
+        labels: H x W label ids, H x W = camera image size.
+        camera: the camera that saw the labels.
+        speed_mps: current speed [m/s], sets the corridor length.
+        depth: optional H x W planar depth [m].
+        confidence: optional H x W confidence in [0, 1], see ``hazard_min_confidence``.
+        config: grid, limits and the corridor.
+    """
+    flat_labels = as_label_map(labels).ravel()
+    ray_x, ray_y, ray_z, ground_x, ground_y = _pixel_geometry(camera)
+    if depth is None:
+        x, y = ground_x, ground_y
+        valid = flat_labels != SKY
+    else:
+        d = depth.ravel().astype(np.float32, copy=False)
+        x = camera.forward_m + ray_x * d
+        y = ray_y * d
+        z = camera.height_m + ray_z * d
+        # Points above the vehicle's clearance (tree canopies over the trail) block nothing.
+        valid = (flat_labels != SKY) & (d > 0.0) & (d < config.far_limit_m) & (z < config.clearance_height_m)
+
+    nx = math.ceil(config.grid_x_max_m / config.grid_cell_m - 1e-9)
+    ny = math.ceil(2.0 * config.grid_y_half_m / config.grid_cell_m - 1e-9)
+    with np.errstate(invalid="ignore"):
+        grid_x = x * (1.0 / config.grid_cell_m)
+        grid_y = (y + config.grid_y_half_m) * (1.0 / config.grid_cell_m)
+        on_grid = np.flatnonzero(valid & (grid_x >= 0.0) & (grid_x < nx) & (grid_y >= 0.0) & (grid_y < ny))
+    cell = grid_x[on_grid].astype(np.intp) * ny + grid_y[on_grid].astype(np.intp)
+    x, y, point_labels = x[on_grid], y[on_grid], flat_labels[on_grid]
+
+    blocked = class_mask(point_labels, NON_TRAVERSABLE_LUT)
+    if confidence is not None and config.hazard_min_confidence > 0.0:
+        blocked &= confidence.ravel()[on_grid] >= config.hazard_min_confidence
+    free = class_mask(point_labels, TRAVERSABLE_LUT)
+    grid = GroundGrid(
+        cell_m=config.grid_cell_m,
+        x_min_m=0.0,
+        y_min_m=-config.grid_y_half_m,
+        non_traversable=np.bincount(cell[blocked], minlength=nx * ny).reshape(nx, ny),
+        traversable=np.bincount(cell[free], minlength=nx * ny).reshape(nx, ny),
+    )
+
+    corridor = config.corridor
+    length = corridor.length_m(speed_mps)
+    front = corridor.front_offset_m
+    inside = blocked & (np.abs(y) <= corridor.half_width_m) & (x >= front) & (x <= front + length)
+    corridor_cells = cell[inside]
+    hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny).astype(np.float32)
+    k = 2 * config.hazard_cluster_cells + 1
+    cluster = cv2.boxFilter(hits, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    hazard_cells = ((hits > 0.0) & (cluster >= config.min_hazard_hits)).ravel()
+    in_hazard = hazard_cells[corridor_cells]
+    if not np.any(in_hazard):
+        return NearFieldHazard(detected=False, distance_m=math.inf, corridor_length_m=length, grid=grid)
+    nearest = float(np.min(x[inside][in_hazard]))
+    return NearFieldHazard(
+        detected=True, distance_m=max(0.0, nearest - front), corridor_length_m=length, grid=grid
+    )

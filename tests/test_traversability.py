@@ -1,0 +1,283 @@
+"""Traversability on hand-made label maps with known answers."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from offroad_sim.classes import GRASS, HIGH_VEGETATION, OBSTACLE, PUDDLE, ROUGH_TRAIL, SKY, SMOOTH_TRAIL
+from offroad_sim.geometry import CameraSpec
+from offroad_sim.traversability import (
+    TraversabilityConfig,
+    centroid_heading,
+    estimate,
+    fit_path,
+    heading_error_deg,
+    near_field_hazard,
+)
+from offroad_sim.vehicle import CORRIDOR
+
+CAMERA = CameraSpec()  # 128 x 128
+H, W = CAMERA.height, CAMERA.width
+
+
+def blank(fill: int = HIGH_VEGETATION) -> np.ndarray:
+    return np.full((H, W), fill, dtype=np.uint8)
+
+
+def flat_ground_depth(camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Planar depth [m] of the ground plane z = 0 and the mask of pixels that see it (others at 1000 m).
+
+    Camera rays have unit z in the camera frame, so the ray parameter t that reaches z = 0 from the lens
+    (origin_z + t * dir_z = 0) is already the planar depth.
+    """
+    dirs_z = camera.rays_vehicle[..., 2]
+    ground = dirs_z < -1e-6
+    depth = np.full(dirs_z.shape, 1000.0)
+    depth[ground] = -camera.height_m / dirs_z[ground]
+    return depth.astype(np.float32), ground
+
+
+def scene_with_box(
+    x_range: tuple[float, float], y_range: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Smooth-trail ground and sky, with obstacle labels on the ground inside an x/y box [m]."""
+    depth, ground = flat_ground_depth(CAMERA)
+    points = CAMERA.backproject(depth)
+    labels = np.where(ground, SMOOTH_TRAIL, SKY).astype(np.uint8)
+    box = (
+        ground
+        & (points[..., 0] > x_range[0])
+        & (points[..., 0] < x_range[1])
+        & (points[..., 1] > y_range[0])
+        & (points[..., 1] < y_range[1])
+    )
+    labels[box] = OBSTACLE
+    return labels, depth, int(box.sum())
+
+
+def test_vertical_strip_presence_occupancy_path_and_heading():
+    labels = blank()
+    labels[:30] = SKY
+    labels[:, 54:74] = SMOOTH_TRAIL  # centred at column 64.0 (pixel centres at j + 0.5)
+    est = estimate(labels, CAMERA)
+
+    assert est.presence
+    assert est.trail_pixels == 20 * H
+    assert est.occupancy_image == pytest.approx(20 * H / (H * W))
+    assert est.occupancy_ground == pytest.approx(20 * H / (H * W - 30 * (W - 20)))
+    path = est.path
+    assert path is not None and path.degree == 2
+    np.testing.assert_allclose(np.polyval(path.coefficients, np.arange(H) + 0.5), 64.0, atol=1e-6)
+    assert path.rows[0] == H - 0.5 and path.rows[-1] == 0.5  # bottom to top
+    assert path.length_px == pytest.approx(H - 1)
+    assert path.mean_abs_curvature_per_px == pytest.approx(0.0, abs=1e-9)
+    assert est.heading is not None and est.heading.smooth_only
+    assert est.heading_deg == pytest.approx(0.0, abs=1e-9)
+
+
+def test_tilted_strip_heading_matches_hand_computed_centroid():
+    labels = blank()
+    for i in range(64, H):
+        a = 54 + (127 - i) // 2  # shifts right going up the image
+        labels[i, a : a + 20] = SMOOTH_TRAIL
+    heading = centroid_heading(labels)
+    # Centroid: row (64 + 127) / 2 + 0.5 = 96; column mean(a) + 20 / 2 = 54 + 15.5 + 10 = 79.5.
+    assert heading is not None
+    assert heading.centroid_row == pytest.approx(96.0)
+    assert heading.centroid_col == pytest.approx(79.5)
+    assert heading.angle_deg == pytest.approx(math.degrees(math.atan2(79.5 - 64.0, 128.0 - 96.0)))
+    assert heading.angle_deg > 0.0
+
+
+def test_heading_falls_back_to_rough_trail_without_smooth_trail():
+    labels = blank()
+    labels[:, 84:104] = ROUGH_TRAIL  # centroid (row 64, col 94)
+    heading = centroid_heading(labels)
+    assert heading is not None and not heading.smooth_only
+    assert heading.angle_deg == pytest.approx(math.degrees(math.atan2(30.0, 64.0)))
+
+    labels[:, 54:74] = SMOOTH_TRAIL  # smooth trail present: the rough strip is ignored
+    heading = centroid_heading(labels)
+    assert heading is not None and heading.smooth_only
+    assert heading.angle_deg == pytest.approx(0.0, abs=1e-9)
+
+
+def test_no_trail_means_no_presence_path_or_heading():
+    labels = blank(GRASS)
+    labels[:40] = SKY
+    est = estimate(labels, CAMERA)
+    assert not est.presence
+    assert est.heading is None and math.isnan(est.heading_deg)
+    assert est.path is None and est.path_ground_m.shape == (0, 2)
+    assert est.occupancy_ground == pytest.approx(1.0)
+    trail = blank()
+    trail[:, 54:74] = SMOOTH_TRAIL
+    assert math.isnan(heading_error_deg(labels, trail))
+    assert math.isnan(heading_error_deg(trail, labels))
+
+
+def test_heading_error_between_two_known_maps():
+    centred = blank()
+    centred[64:, 54:74] = SMOOTH_TRAIL  # centroid (96, 64): 0 deg
+    right = blank()
+    right[64:, 86:106] = SMOOTH_TRAIL  # centroid (96, 96): atan2(32, 32) = 45 deg
+    assert heading_error_deg(centred, right) == pytest.approx(45.0)
+    assert heading_error_deg(right, centred) == pytest.approx(45.0)
+
+
+def test_quadratic_trail_is_recovered():
+    labels = blank()
+    for i in range(H):
+        centre = 40.0 + 0.004 * (i + 0.5) ** 2
+        left = int(round(centre - 8.0))
+        labels[i, left : left + 16] = SMOOTH_TRAIL
+    path = fit_path(labels)
+    assert path is not None and path.degree == 2
+    a, b, c = path.coefficients
+    assert a == pytest.approx(0.004, abs=2e-4)
+    assert b == pytest.approx(0.0, abs=0.03)
+    assert c == pytest.approx(40.0, abs=0.7)
+    rows = np.arange(H) + 0.5
+    np.testing.assert_allclose(np.polyval(path.coefficients, rows), 40.0 + 0.004 * rows**2, atol=0.7)
+    assert path.mean_abs_curvature_per_px > 1e-3
+
+
+def test_degenerate_trails_lower_the_degree_or_give_no_path():
+    labels = blank()
+    labels[100:102, 40:60] = SMOOTH_TRAIL  # two rows, 40 pixels
+    assert fit_path(labels) is None
+    path = fit_path(labels, config=TraversabilityConfig(min_path_rows=2))
+    assert path is not None and path.degree == 1
+    np.testing.assert_allclose(path.cols, 50.0)
+
+    labels = blank()
+    labels[100:103, 40:60] = SMOOTH_TRAIL
+    path = fit_path(labels, config=TraversabilityConfig(path_degree=5))
+    assert path is not None and path.degree == 2
+
+    labels = blank()
+    labels[100, 10:120] = SMOOTH_TRAIL  # one row only
+    assert fit_path(labels, config=TraversabilityConfig(min_path_rows=2)) is None
+
+
+def test_path_uses_the_largest_component_and_optionally_puddles():
+    labels = blank()
+    labels[64:, 54:74] = SMOOTH_TRAIL
+    labels[:40, 54:74] = SMOOTH_TRAIL  # smaller, disconnected
+    labels[40:64, 54:74] = PUDDLE
+    path = fit_path(labels)
+    assert path is not None and path.rows[-1] == 64.5
+    path = fit_path(labels, config=TraversabilityConfig(include_puddle_in_path=True))
+    assert path is not None and path.rows[-1] == 0.5
+
+
+def test_low_confidence_half_barely_moves_the_fit():
+    labels = blank()
+    labels[64:, 40:64] = SMOOTH_TRAIL  # bottom half centred at 52
+    labels[:64, 56:80] = SMOOTH_TRAIL  # top half centred at 68, touching the bottom half
+    config = TraversabilityConfig(path_degree=0)
+    uniform = fit_path(labels, config=config)
+    confidence = np.ones((H, W))
+    confidence[:64] = 0.01
+    weighted = fit_path(labels, confidence=confidence, config=config)
+    assert uniform is not None and weighted is not None
+    assert uniform.coefficients[0] == pytest.approx(60.0)
+    assert weighted.coefficients[0] == pytest.approx((52.0 + 68.0 * 0.01) / 1.01)
+
+
+def test_obstacle_in_the_corridor_fires_the_hazard_at_its_distance():
+    labels, depth, count = scene_with_box((4.5, 5.5), (-0.3, 0.3))
+    assert count > 0
+    for d in (depth, None):  # measured depth, then the flat-ground approximation
+        hazard = near_field_hazard(labels, CAMERA, speed_mps=0.0, depth=d)
+        assert hazard.detected
+        assert hazard.distance_m == pytest.approx(4.5 - CORRIDOR.front_offset_m, abs=0.15)
+        assert hazard.grid.non_traversable.sum() == count
+        assert hazard.corridor_length_m == CORRIDOR.length_m(0.0)
+    est = estimate(labels, CAMERA, depth=depth)
+    assert est.hazard.detected
+
+
+def test_obstacle_beside_the_corridor_does_not_fire():
+    labels, depth, count = scene_with_box((4.5, 5.5), (1.7, 2.3))  # 2 m to the left
+    assert count > 0
+    hazard = near_field_hazard(labels, CAMERA, depth=depth)
+    assert hazard.grid.non_traversable.sum() == count
+    assert not hazard.detected and hazard.distance_m == math.inf
+
+
+def test_obstacle_beyond_the_corridor_fires_only_at_high_speed():
+    near_edge = 8.0
+    assert CORRIDOR.front_offset_m + CORRIDOR.length_m(0.0) < near_edge
+    assert CORRIDOR.front_offset_m + CORRIDOR.length_m(6.0) > near_edge + 1.0
+    labels, depth, _ = scene_with_box((near_edge, near_edge + 1.0), (-0.5, 0.5))
+    assert not near_field_hazard(labels, CAMERA, speed_mps=0.0, depth=depth).detected
+    fast = near_field_hazard(labels, CAMERA, speed_mps=6.0, depth=depth)
+    assert fast.detected
+    # The nearest pixel centre lies within one image row (about 0.3 m here) beyond the near edge.
+    assert near_edge - CORRIDOR.front_offset_m <= fast.distance_m < near_edge - CORRIDOR.front_offset_m + 0.3
+
+
+def test_hazard_rejects_isolated_and_low_confidence_pixels():
+    labels, depth, _ = scene_with_box((4.5, 5.5), (-0.3, 0.3))
+    confidence = np.where(labels == OBSTACLE, 0.2, 1.0)
+    config = TraversabilityConfig(hazard_min_confidence=0.5)
+    assert near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence).detected
+    assert not near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence, config=config).detected
+
+    single = np.where(labels == OBSTACLE, SMOOTH_TRAIL, labels).astype(np.uint8)
+    rows, cols = np.nonzero(labels == OBSTACLE)
+    single[rows[0], cols[0]] = OBSTACLE
+    assert not near_field_hazard(single, CAMERA, depth=depth).detected
+
+
+def test_path_ground_projection_of_a_centred_strip_runs_straight_ahead():
+    depth, ground = flat_ground_depth(CAMERA)
+    labels = np.where(ground, GRASS, SKY).astype(np.uint8)
+    labels[:, 54:74] = SMOOTH_TRAIL
+    with_depth = estimate(labels, CAMERA, depth=depth).path_ground_m
+    flat = estimate(labels, CAMERA).path_ground_m
+    centre = CAMERA.ground_points(np.arange(H) + 0.5, np.full(H, W / 2.0))
+    in_range = np.hypot(centre[:, 0], centre[:, 1]) <= TraversabilityConfig().far_limit_m
+    assert 0 < in_range.sum() < ground[:, 64].sum()
+    assert with_depth.shape == (int(in_range.sum()), 2)
+    np.testing.assert_allclose(with_depth, flat, atol=1e-4)
+    np.testing.assert_allclose(with_depth[:, 1], 0.0, atol=1e-6)
+    assert np.all(np.diff(with_depth[:, 0]) > 0.0)  # near to far
+    assert with_depth[0, 0] == pytest.approx(
+        CAMERA.ground_points(np.array([H - 0.5]), np.array([W / 2]))[0, 0]
+    )
+
+
+def test_near_class_share_counts_the_surface_under_the_near_path():
+    labels = blank()
+    labels[:, 44:84] = SMOOTH_TRAIL
+    labels[110:, 60:68] = PUDDLE  # inside the trail, near the vehicle
+    labels[:, 30:44] = GRASS  # beside the trail: not under the path
+    ground_x = CAMERA.ground_points(np.arange(H) + 0.5, np.full(H, W / 2.0))[:, 0]
+    near_rows = int(np.sum(ground_x <= TraversabilityConfig().near_field_m))
+    assert 0 < near_rows < H - 18
+    share = estimate(labels, CAMERA).near_class_share
+    assert share[PUDDLE] == pytest.approx(8 * 18 / (40 * near_rows))
+    assert share[SMOOTH_TRAIL] == pytest.approx(1.0 - 8 * 18 / (40 * near_rows))
+    assert share[GRASS] == 0.0
+
+
+def test_shape_mismatch_is_rejected():
+    with pytest.raises(ValueError):
+        estimate(np.zeros((64, 64), dtype=np.uint8), CAMERA)
+    with pytest.raises(ValueError):
+        estimate(blank(), CAMERA, depth=np.ones((64, 64), dtype=np.float32))
+
+
+def test_traversability_imports_neither_mujoco_nor_torch():
+    code = (
+        "import sys, offroad_sim.traversability, offroad_sim.control; "
+        "sys.exit(bool({'mujoco', 'torch'} & set(sys.modules)))"
+    )
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -3,7 +3,9 @@
   Body frame "chassis": origin at the rear-axle centre (wheel-centre height), x forward, y left, z up.
   Each wheel hangs on a sprung slide joint (suspension); front wheels steer on knuckle hinges
   (position actuators), all four wheels are driven by a motor whose torque falls linearly with wheel
-  speed (affine gain: tau = 300 N m * ctrl * (1 - omega / 27 rad/s)), and braked by dampers.
+  speed (affine gain: tau = 300 N m * ctrl * (1 - omega / 27 rad/s)). Brakes are not actuators: the
+  simulator sets each wheel joint's frictionloss to brake * 300 N m, a speed-independent friction
+  torque that also holds the vehicle on a slope.
   Collision wheels are spheres (stable on heightfields); cylinders are visual only.
   Collision bits: vehicle geoms contype 0 / conaffinity 1; terrain and obstacles contype 1.
   Cameras "front" and "chase"; the world builder sets the front camera's pose and fov per scenario.
@@ -98,9 +100,5 @@
     <general name="drive_fr" joint="spin_fr" gaintype="affine" gainprm="300 0 -11.1" ctrlrange="0 1"/>
     <general name="drive_rl" joint="spin_rl" gaintype="affine" gainprm="300 0 -11.1" ctrlrange="0 1"/>
     <general name="drive_rr" joint="spin_rr" gaintype="affine" gainprm="300 0 -11.1" ctrlrange="0 1"/>
-    <damper name="brake_fl" joint="spin_fl" kv="250" ctrlrange="0 1"/>
-    <damper name="brake_fr" joint="spin_fr" kv="250" ctrlrange="0 1"/>
-    <damper name="brake_rl" joint="spin_rl" kv="250" ctrlrange="0 1"/>
-    <damper name="brake_rr" joint="spin_rr" kv="250" ctrlrange="0 1"/>
   </actuator>
 </mujoco>

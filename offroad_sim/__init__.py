@@ -1,3 +1,26 @@
-"""offroad-sim: a closed-loop test bed for camera-based off-road navigation."""
+"""offroad-sim: a closed-loop test bed for camera-based off-road navigation.
+
+Importing the package registers ``OffroadSim/TrailNav-v0`` (already wrapped in ``TraversalScore``).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from gymnasium.envs.registration import WrapperSpec
+
+from offroad_sim.envs import ENV_ID, MAX_EPISODE_STEPS, TraversalScore
 
 __version__ = "0.1.0"
+__all__ = ["ENV_ID", "TraversalScore", "__version__"]
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="offroad_sim.envs.trail_nav:TrailNavEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+        additional_wrappers=(
+            WrapperSpec(
+                name="TraversalScore", entry_point="offroad_sim.envs.scoring:TraversalScore", kwargs={}
+            ),
+        ),
+    )

@@ -34,6 +34,46 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_drive(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.episode import drive
+
+    s = drive(
+        args.scenario,
+        args.seed,
+        args.out,
+        perception=args.perception,
+        camera_px=args.camera_px,
+        video=not args.no_video,
+        max_steps=args.max_steps,
+    )
+    outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
+    print(
+        f"{s['scenario']} seed {s['seed']} ({s['perception']}): {outcome}; {s['distance_m']:.1f} m in {s['time_s']:.1f} s, "
+        f"route {s['route_completion']:.0%}, phantom brakes {s['phantom_brakes']}, justified brakes {s['justified_brakes']}, "
+        f"collisions {s['collisions']}, missed hazards {s['missed_hazards']}, driving score {s['driving_score']:.2f}"
+    )
+    print(f"wrote {', '.join(s['files'])} to {args.out}")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.campaign import run_campaign
+
+    result = run_campaign(args.scenario, _seed_range(args.seeds), perception=args.perception, out=args.out)
+    print(json.dumps(result["summary"], indent=2))
+    return 0
+
+
+def _seed_range(text: str) -> range:
+    try:
+        a, b = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise InputError(f"--seeds: expected A:B (A inclusive, B exclusive), got {text!r}") from None
+    if not 0 <= a < b:
+        raise InputError(f"--seeds: expected 0 <= A < B, got {text!r}")
+    return range(a, b)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offroad_sim.eval.bench import run_benchmark
 
@@ -72,6 +112,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--shadows", choices=SHADOW_MODES, default=None, help="override the scenario's shadow mode"
     )
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser(
+        "drive", help="drive one closed-loop episode; write score.json, trajectory.png, drive.mp4"
+    )
+    p.add_argument("--scenario", default="trail_easy", help="shipped scenario name or a .yaml path")
+    p.add_argument("--seed", type=_seed, default=0, help="world seed")
+    p.add_argument(
+        "--perception", default="oracle", help="oracle, default (shipped model) or a checkpoint folder"
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--camera-px", type=int, default=128, help="forward camera size [px]")
+    p.add_argument("--max-steps", type=int, default=None, help="stop after this many control steps")
+    p.add_argument("--no-video", action="store_true", help="skip drive.mp4")
+    p.set_defaults(func=_cmd_drive)
+
+    p = sub.add_parser("evaluate", help="drive a scenario over a range of seeds; summary JSON")
+    p.add_argument("--scenario", default="trail_easy")
+    p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
+    p.add_argument("--perception", default="oracle")
+    p.add_argument("--out", default=None, help="JSON output path")
+    p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
     p.add_argument("--scenario", default="trail_easy")

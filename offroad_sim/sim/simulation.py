@@ -16,6 +16,7 @@ from offroad_sim.world.types import Pose2, World
 
 SETTLE_S = 0.6  # physics time to settle the suspension at reset, brakes on [s]
 WHEELS = ("fl", "fr", "rl", "rr")
+BRAKE_TORQUE_NM = 300.0  # friction torque per wheel at full brake [N m] (about 7 m/s^2 on flat ground)
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,7 @@ class Simulation:
         m = self.model
         self._steer_act = [m.actuator(f"steer_{w}").id for w in ("fl", "fr")]
         self._drive_act = [m.actuator(f"drive_{w}").id for w in WHEELS]
-        self._brake_act = [m.actuator(f"brake_{w}").id for w in WHEELS]
+        self._wheel_dofs = [m.jnt_dofadr[m.joint(f"spin_{w}").id] for w in WHEELS]
         self._wheel_geoms = [m.geom(f"wheel_{w}").id for w in WHEELS]
         self._root_qpos = m.jnt_qposadr[m.joint("root").id]
         self._root_qvel = m.jnt_dofadr[m.joint("root").id]
@@ -141,7 +142,7 @@ class Simulation:
         ctrl = self.data.ctrl
         ctrl[self._steer_act] = (left, right)
         ctrl[self._drive_act] = max(tb, 0.0)
-        ctrl[self._brake_act] = max(-tb, 0.0)
+        self.model.dof_frictionloss[self._wheel_dofs] = BRAKE_TORQUE_NM * max(-tb, 0.0)
 
     def step(self, duration_s: float) -> None:
         """Advances physics by ``duration_s`` (a whole number of physics steps)."""

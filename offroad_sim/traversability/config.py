@@ -25,6 +25,8 @@ class TraversabilityConfig:
         grid_x_max_m: far edge of the ground grid ahead of the rear axle [m] (the near edge is 0).
         grid_y_half_m: half width of the ground grid, to each side [m].
         far_limit_m: pixels with planar depth at or beyond this are ignored by the hazard test [m].
+        hazard_margin_m: hazards count only this far inside the corridor's far end (depth and pixel
+            resolution), so a brake the test calls lies inside the ground-truth corridor [m].
         clearance_height_m: with depth, points at or above this height over the ground block nothing
             (overhanging canopies) [m].
         min_hazard_hits: fewest non-traversable pixels, summed over a cell's neighbourhood inside the
@@ -46,6 +48,7 @@ class TraversabilityConfig:
     grid_y_half_m: float = 3.0
     far_limit_m: float = 30.0
     clearance_height_m: float = 2.0
+    hazard_margin_m: float = 0.3
     min_hazard_hits: int = 4
     hazard_cluster_cells: int = 1
     hazard_min_confidence: float = 0.0

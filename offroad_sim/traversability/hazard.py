@@ -148,7 +148,8 @@ def near_field_hazard(
     corridor = config.corridor
     length = corridor.length_m(speed_mps)
     front = corridor.front_offset_m
-    inside = blocked & (np.abs(y) <= corridor.half_width_m) & (x >= front) & (x <= front + length)
+    far_end = front + max(length - config.hazard_margin_m, 0.0)
+    inside = blocked & (np.abs(y) <= corridor.half_width_m) & (x >= front) & (x <= far_end)
     corridor_cells = cell[inside]
     hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny).astype(np.float32)
     k = 2 * config.hazard_cluster_cells + 1

@@ -1,0 +1,271 @@
+"""``OffroadSim/TrailNav-v0``: drive a procedural off-road world from the trail's start to its goal.
+
+Action ``Box(-1, 1, (2,), float32)`` = ``[steer, throttle_brake]`` (steer positive = left; negative
+throttle_brake brakes), applied for one control period (10 Hz by default).
+
+Observations (``obs_type``):
+    * ``rgb``: forward camera, ``(H, W, 3)`` uint8.
+    * ``labels``: ground-truth YCOR class ids of the forward camera, ``(H, W, 1)`` uint8 (values 0..7).
+    * ``dict``: ``{"rgb", "labels", "depth_dm", "state"}``: ``depth_dm`` is planar depth in decimetres,
+      ``(H, W, 1)`` uint8, saturating at 25.5 m (uint8 keeps every image key a CNN-ready image space);
+      state = ``[speed m/s, yaw rate rad/s, pitch rad, roll rad, last steer, last throttle_brake]``.
+      The exact float depth [m] of the last frame is ``env.unwrapped.frame.depth``.
+
+Reward per step (terms in ``info["reward_info"]``): progress along the trail [m], minus
+``COLLISION_PENALTY`` per new collision, ``OFF_TRAIL_PENALTY_PER_S`` per second off the trail,
+``PHANTOM_BRAKE_PENALTY`` per braking onset with a clear corridor and ``NON_TRAVERSABLE_PENALTY``
+per entry into non-traversable ground.
+
+Terminates on reaching the goal (success), rollover, leaving the map or, if
+``terminate_on_collision``, a collision. Episode length is set at registration.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from offroad_sim.classes import NUM_CLASSES
+from offroad_sim.envs.ground_truth import GroundTruth
+from offroad_sim.envs.scoring import BrakeOnsetDetector
+from offroad_sim.geometry import CameraSpec
+from offroad_sim.world import generate_world, load_scenario
+
+COLLISION_PENALTY = 10.0
+OFF_TRAIL_PENALTY_PER_S = 0.5
+PHANTOM_BRAKE_PENALTY = 2.0
+NON_TRAVERSABLE_PENALTY = 5.0
+GOAL_RADIUS_M = 2.5  # success: within this distance of the goal [m]
+ROLLOVER_UP_Z = 0.3  # chassis up axis z below this is a rollover
+MAP_MARGIN_M = 2.0  # leaving the map: closer than this to its edge [m]
+COLLISION_CHECKS_PER_STEP = 4  # contacts are checked this many times per control period
+OBS_TYPES = ("rgb", "labels", "dict")
+STATE_LOW = np.array([-20.0, -10.0, -np.pi, -np.pi, -1.0, -1.0], dtype=np.float32)
+STATE_HIGH = -STATE_LOW
+
+
+class TrailNavEnv(gym.Env, EzPickle):
+    """Drive along a procedural trail; ground-truth scoring info every step.
+
+    Args:
+        scenario: shipped scenario name or path to a scenario YAML.
+        obs_type: ``rgb``, ``labels`` or ``dict``.
+        camera_width, camera_height: forward camera size [px].
+        render_mode: ``rgb_array`` (chase view) or None.
+        control_hz: control rate [Hz].
+        terminate_on_collision: end the episode at the first collision.
+        shadows: override the scenario's shadow mode (``baked``, ``realtime``, ``off``).
+        chase_width, chase_height: chase view size [px].
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str = "trail_easy",
+        obs_type: str = "rgb",
+        camera_width: int = 128,
+        camera_height: int = 128,
+        render_mode: str | None = None,
+        control_hz: float = 10.0,
+        terminate_on_collision: bool = True,
+        shadows: str | None = None,
+        chase_width: int = 320,
+        chase_height: int = 240,
+    ) -> None:
+        EzPickle.__init__(
+            self, scenario, obs_type, camera_width, camera_height, render_mode, control_hz,
+            terminate_on_collision, shadows, chase_width, chase_height,
+        )  # fmt: skip
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode: {render_mode!r} is not allowed; allowed: None, rgb_array")
+        if not (16 <= camera_width <= 1024 and 16 <= camera_height <= 1024):
+            raise ValueError(
+                f"camera_width/camera_height: {camera_width}x{camera_height} out of range 16..1024 px"
+            )
+        if not 1.0 <= control_hz <= 100.0:
+            raise ValueError(f"control_hz: {control_hz} out of range 1..100 Hz")
+        self.scenario = load_scenario(scenario)
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        self.control_dt = 1.0 / control_hz
+        self.terminate_on_collision = terminate_on_collision
+        self.shadows = shadows
+        self.chase_size = (chase_width, chase_height)
+        cam = self.scenario.camera
+        self.camera = CameraSpec(
+            width=camera_width,
+            height=camera_height,
+            fovy_deg=cam.fovy_deg,
+            height_m=cam.height_m,
+            pitch_deg=cam.pitch_deg,
+        )
+        h, w = camera_height, camera_width
+        rgb = spaces.Box(0, 255, (h, w, 3), np.uint8)
+        labels = spaces.Box(0, 255, (h, w, 1), np.uint8)  # class ids 0..7; [0, 255] keeps it an image space
+        if obs_type == "rgb":
+            self.observation_space = rgb
+        elif obs_type == "labels":
+            self.observation_space = labels
+        else:
+            self.observation_space = spaces.Dict(
+                {
+                    "rgb": rgb,
+                    "labels": labels,
+                    "depth_dm": spaces.Box(0, 255, (h, w, 1), np.uint8),
+                    "state": spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32),
+                }
+            )
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.sim = None
+        self.world = None
+        self.frame = None
+        self._detector = BrakeOnsetDetector()
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Builds a new world from the scenario with ``seed`` (or the next seed of ``np_random``).
+
+        ``options={"world": World}`` drives a given world instead (a user's own or a hand-made one).
+        """
+        super().reset(seed=seed)
+        world_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
+        from offroad_sim.sim.simulation import Simulation  # MuJoCo is imported on first use
+
+        if self.sim is not None:
+            self.sim.close()
+        given = (options or {}).get("world")
+        self.world = given if given is not None else generate_world(self.scenario, world_seed)
+        self.world_seed = self.world.seed if given is not None else world_seed
+        self.sim = Simulation(self.world, self.camera, shadows=self.shadows, chase_size=self.chase_size)
+        self.truth = GroundTruth(self.world)
+        self._detector.reset()
+        self._s0, _ = self.world.trail.project(self.world.start.x, self.world.start.y)
+        self._best_s = self._s0
+        self._last_action = np.zeros(2, dtype=np.float32)
+        state = self.sim.state()
+        self._prev_speed = state.speed_mps
+        self._prev_yaw = state.yaw
+        self._was_blocked = False
+        self.frame = self.sim.render_front()
+        info = self._info(state, collision=False, blocked=False, braking=False)
+        return self._observation(state, 0.0), info
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
+        self.sim.apply_action(float(action[0]), float(action[1]))
+        collision = False
+        for _ in range(COLLISION_CHECKS_PER_STEP):
+            self.sim.step(self.control_dt / COLLISION_CHECKS_PER_STEP)
+            collision |= bool(self.sim.obstacle_contacts())
+        self._last_action = action
+        state = self.sim.state()
+        decel = (self._prev_speed - state.speed_mps) / self.control_dt
+        yaw_rate = math.remainder(state.yaw - self._prev_yaw, 2 * math.pi) / self.control_dt
+        self._prev_speed, self._prev_yaw = state.speed_mps, state.yaw
+        braking, onset = self._detector.update(float(action[1]), decel, impact=collision)
+        blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
+        self.frame = self.sim.render_front()
+        info = self._info(state, collision=collision, blocked=blocked, braking=braking)
+
+        s = info["_s"]
+        progress = s - self._best_s if s > self._best_s else 0.0
+        self._best_s = max(self._best_s, s)
+        new_block = blocked and not self._was_blocked
+        self._was_blocked = blocked
+        reward_info = {
+            "progress": progress,
+            "collision": -COLLISION_PENALTY if collision else 0.0,
+            "off_trail": 0.0 if info["on_trail"] else -OFF_TRAIL_PENALTY_PER_S * self.control_dt,
+            "phantom_brake": -PHANTOM_BRAKE_PENALTY if onset and not info["hazard_ahead"] else 0.0,
+            "non_traversable": -NON_TRAVERSABLE_PENALTY if new_block else 0.0,
+        }
+        reward = float(sum(reward_info.values()))
+        info["reward_info"] = reward_info
+        rolled = state.up_z < ROLLOVER_UP_Z
+        off_map = not self.world.inside(state.x, state.y, MAP_MARGIN_M)
+        success = info["success"]
+        terminated = bool(success or rolled or off_map or (collision and self.terminate_on_collision))
+        info["termination"] = (
+            "success"
+            if success
+            else "rollover"
+            if rolled
+            else "off_map"
+            if off_map
+            else "collision"
+            if terminated
+            else None
+        )
+        del info["_s"]
+        return self._observation(state, yaw_rate), reward, terminated, False, info
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.sim is None:
+            return None
+        return self.sim.render_chase()
+
+    def close(self):
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
+
+    # ------------------------------------------------------------------ helpers
+    def _observation(self, state, yaw_rate: float):
+        f = self.frame
+        if self.obs_type == "rgb":
+            return f.rgb
+        labels = f.labels[..., None]
+        if self.obs_type == "labels":
+            return labels
+        st = np.array(
+            [state.speed_mps, yaw_rate, state.pitch, state.roll, *self._last_action], dtype=np.float32
+        )
+        depth_dm = np.clip(np.rint(f.depth * 10.0), 0, 255).astype(np.uint8)[..., None]
+        return {
+            "rgb": f.rgb,
+            "labels": labels,
+            "depth_dm": depth_dm,
+            "state": np.clip(st, STATE_LOW, STATE_HIGH),
+        }
+
+    def _info(self, state, *, collision: bool, blocked: bool, braking: bool) -> dict[str, Any]:
+        world = self.world
+        s, lateral = world.trail.project(state.x, state.y)
+        span = max(world.goal_s_m - self._s0, 1e-6)
+        corridor = self.truth.corridor_status(state.x, state.y, state.yaw, state.speed_mps)
+        gx, gy = world.goal
+        at_goal = math.hypot(state.x - gx, state.y - gy) <= GOAL_RADIUS_M
+        counts = np.bincount(self.frame.labels.ravel(), minlength=NUM_CLASSES)
+        return {
+            "time_s": self.sim.time_s,
+            "speed_mps": state.speed_mps,
+            "progress_m": max(self._best_s, s) - self._s0,
+            "route_completion": float(np.clip((max(self._best_s, s) - self._s0) / span, 0.0, 1.0)),
+            "cross_track_m": lateral,
+            "on_trail": abs(lateral) <= world.trail.half_width_m,
+            "collision": collision,
+            "braking": braking,
+            "hazard_ahead": corridor.hazard,
+            "hazard_distance_m": corridor.hazard_distance_m,
+            "corridor_length_m": corridor.length_m,
+            "corridor_confounders": list(corridor.confounders),
+            "confounders_in_view": self.frame.confounders_in_view,
+            "entered_non_traversable": blocked,
+            "success": at_goal,
+            "x": state.x,
+            "y": state.y,
+            "yaw": state.yaw,
+            "world_seed": self.world_seed,
+            "class_shares": counts / counts.sum(),
+            "_s": s,
+        }

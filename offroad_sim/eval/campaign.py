@@ -1,0 +1,35 @@
+"""Campaigns: one scenario over many seeds, scored and summarised."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from offroad_sim.eval.episode import run_episode, summarize
+from offroad_sim.io import write_json
+
+
+def run_campaign(
+    scenario: str, seeds: Iterable[int], *, perception: str = "oracle", out: str | Path | None = None
+) -> dict[str, Any]:
+    """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``."""
+    seeds = list(seeds)
+    scores = []
+    for seed in tqdm(seeds, desc=f"{scenario} ({perception})", unit="episode"):
+        rec = run_episode(scenario, seed, perception=perception, progress=False)
+        scores.append({k: v for k, v in rec.score.items() if k != "events"} | {"events": rec.events})
+    result = {
+        "summary": {
+            "scenario": scenario,
+            "perception": perception,
+            "seeds": [seeds[0], seeds[-1] + 1],
+            **summarize(scores),
+        },
+        "episodes": scores,
+    }
+    if out is not None:
+        write_json(out, result)
+    return result

@@ -1,0 +1,212 @@
+"""One closed-loop drive: env + pilot, with a progress bar, score.json, trajectory.png and a video."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from offroad_sim.control.pilot import Pilot, PilotStep
+from offroad_sim.envs import ENV_ID
+from offroad_sim.eval.plots import overlay, world_map
+from offroad_sim.io import atomic_write, save_figure, write_json
+from offroad_sim.perception.segmenter import OracleSegmenter, Segmenter
+from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
+
+PANEL_PX = 256  # camera panel size in the video [px]
+
+
+@dataclass
+class EpisodeRecord:
+    """What a drive produced."""
+
+    score: dict[str, Any]
+    trajectory: np.ndarray
+    events: list[dict[str, Any]]
+    steps: int
+    video_frames: list[np.ndarray] = field(default_factory=list)
+
+
+def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
+    """``oracle`` (ground truth of the env's current frame), ``default`` or a checkpoint folder."""
+    if perception == "oracle":
+        return OracleSegmenter(lambda: env.unwrapped.frame.labels)
+    from offroad_sim.perception.inference import load_segmenter
+
+    return load_segmenter(perception)
+
+
+def _annotate(
+    step: PilotStep, obs_rgb: np.ndarray, info: dict[str, Any], chase: np.ndarray | None
+) -> np.ndarray:
+    """Video frame: camera with label overlay, fitted path, heading arrow, brake lamp; chase view."""
+    h, w = obs_rgb.shape[:2]
+    scale = PANEL_PX / h
+    panel = cv2.resize(
+        overlay(obs_rgb, step.segmentation.labels, 0.4),
+        (int(w * scale), PANEL_PX),
+        interpolation=cv2.INTER_NEAREST,
+    )
+    est = step.estimate
+    if est.path is not None and len(est.path.rows):
+        pts = np.stack([est.path.cols * scale, est.path.rows * scale], axis=1).astype(np.int32)
+        cv2.polylines(panel, [pts], False, (255, 255, 0), 2)
+    if est.heading is not None:
+        base = (int(w * scale / 2), PANEL_PX - 1)
+        tip = (int(est.heading.centroid_col * scale), int(est.heading.centroid_row * scale))
+        cv2.arrowedLine(panel, base, tip, (255, 255, 255), 2, tipLength=0.08)
+    braking = step.action[1] < BRAKE_COMMAND_THRESHOLD
+    kinds = {e["kind"] for e in info.get("events", [])}
+    lamp = (255, 0, 255) if "phantom_brake" in kinds else (255, 40, 40) if braking else (60, 60, 60)
+    cv2.circle(panel, (PANEL_PX - 18, 18), 11, lamp, -1)
+    text = f"{info['speed_mps']:4.1f} m/s  {'BRAKE ' + step.decision.brake_reason if braking else ''}"
+    cv2.putText(
+        panel, text, (6, PANEL_PX - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA
+    )
+    if chase is None:
+        return panel
+    ch = cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX))
+    return np.concatenate([panel, ch], axis=1)
+
+
+def run_episode(
+    scenario: str,
+    seed: int,
+    *,
+    perception: str = "oracle",
+    camera_px: int = 128,
+    video: bool = False,
+    max_steps: int | None = None,
+    progress: bool = True,
+    env_kwargs: dict[str, Any] | None = None,
+) -> EpisodeRecord:
+    """Drives one episode with the pilot and returns its record (nothing is written)."""
+    env = gym.make(
+        ENV_ID,
+        scenario=scenario,
+        obs_type="dict",
+        camera_width=camera_px,
+        camera_height=camera_px,
+        render_mode="rgb_array" if video else None,
+        **(env_kwargs or {}),
+    )
+    try:
+        obs, info = env.reset(seed=seed)
+        pilot = Pilot(make_segmenter(perception, env), env.unwrapped.camera)
+        limit = max_steps or env.spec.max_episode_steps
+        trajectory, events, frames = [(info["x"], info["y"])], [], []
+        bar = tqdm(
+            total=limit,
+            desc=f"drive {scenario} seed {seed}",
+            unit="step",
+            disable=not progress,
+            leave=False,
+            mininterval=0.5,
+        )
+        steps = 0
+        while True:
+            step = pilot.step(obs["rgb"], info["speed_mps"], depth=obs["depth_dm"][..., 0] / 10.0)
+            rgb = obs["rgb"]
+            obs, _, terminated, truncated, info = env.step(step.action)
+            steps += 1
+            bar.update(1)
+            bar.set_postfix(
+                v=f"{info['speed_mps']:.1f}", done=f"{info['route_completion']:.0%}", refresh=False
+            )
+            trajectory.append((info["x"], info["y"]))
+            events.extend(info["events"])
+            if video:
+                frames.append(_annotate(step, rgb, info, env.render()))
+            if terminated or truncated or steps >= limit:
+                break
+        bar.close()
+        score = info.get("episode_score")
+        if score is None:  # stopped by max_steps before the env's own limit
+            score = env.get_wrapper_attr("_score")(info, True)
+        score = {
+            **score,
+            "scenario": scenario,
+            "seed": seed,
+            "perception": perception,
+            "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
+        }
+        return EpisodeRecord(
+            score=score, trajectory=np.array(trajectory), events=events, steps=steps, video_frames=frames
+        )
+    finally:
+        env.close()
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: int = 10) -> Path:
+    """Writes frames as MP4 (H.264 via imageio-ffmpeg), falling back to GIF if MP4 fails."""
+    import imageio.v2 as imageio
+
+    even = [f[: f.shape[0] // 2 * 2, : f.shape[1] // 2 * 2] for f in frames]
+    try:
+        return atomic_write(
+            path.with_suffix(".mp4"),
+            lambda p: imageio.mimwrite(p, even, fps=fps, codec="libx264", macro_block_size=1),
+        )
+    except Exception:  # no ffmpeg: a GIF needs nothing else
+        return atomic_write(
+            path.with_suffix(".gif"), lambda p: imageio.mimwrite(p, even, duration=1000 / fps, loop=0)
+        )
+
+
+def drive(
+    scenario: str,
+    seed: int,
+    out_dir: str | Path,
+    *,
+    perception: str = "oracle",
+    camera_px: int = 128,
+    video: bool = True,
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """Drives one episode and writes ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
+    from offroad_sim.world import generate_world
+
+    out = Path(out_dir)
+    rec = run_episode(
+        scenario, seed, perception=perception, camera_px=camera_px, video=video, max_steps=max_steps
+    )
+    world = generate_world(scenario, seed)
+    s = rec.score
+    title = (
+        f"{world.scenario.name} seed {seed}, {perception}: {'goal reached' if s['success'] else s['termination']}, "
+        f"{s['distance_m']:.0f} m, {s['phantom_brakes']} phantom brakes, {s['collisions']} collisions"
+    )
+    save_figure(
+        out / "trajectory.png", world_map(world, trajectory=rec.trajectory, events=rec.events, title=title)
+    )
+    files = ["score.json", "trajectory.png"]
+    if video and rec.video_frames:
+        files.append(write_video(out / "drive.mp4", rec.video_frames).name)
+    write_json(out / "score.json", {**s, "steps": rec.steps, "files": files})
+    return {**s, "steps": rec.steps, "files": files}
+
+
+def summarize(scores: list[dict[str, Any]]) -> dict[str, Any]:
+    """Aggregate over episodes: success count, phantom brakes per km over all driving, totals."""
+    km = sum(s["distance_m"] for s in scores) / 1000.0
+    phantom = sum(s["phantom_brakes"] for s in scores)
+    return {
+        "episodes": len(scores),
+        "successes": sum(bool(s["success"]) for s in scores),
+        "distance_km": km,
+        "phantom_brakes": phantom,
+        "phantom_brakes_per_km": phantom / km if km > 0 else math.nan,
+        "collisions": sum(s["collisions"] for s in scores),
+        "missed_hazards": sum(s["missed_hazards"] for s in scores),
+        "justified_brakes": sum(s["justified_brakes"] for s in scores),
+        "mean_route_completion": float(np.mean([s["route_completion"] for s in scores]))
+        if scores
+        else math.nan,
+        "mean_driving_score": float(np.mean([s["driving_score"] for s in scores])) if scores else math.nan,
+    }

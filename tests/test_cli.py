@@ -1,0 +1,100 @@
+"""The command line: outputs, exit codes and messages."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from offroad_sim.cli import main
+
+
+def test_render_writes_every_picture_and_frame_json(tmp_path):
+    out = tmp_path / "r"
+    assert (
+        main(
+            [
+                "render",
+                "--scenario",
+                "trail_easy",
+                "--seed",
+                "1",
+                "--out",
+                str(out),
+                "--width",
+                "64",
+                "--height",
+                "48",
+            ]
+        )
+        == 0
+    )
+    for name in ("rgb.png", "labels.png", "overlay.png", "depth.png", "depth.npy", "world.png", "frame.json"):
+        assert (out / name).stat().st_size > 0, name
+    info = json.loads((out / "frame.json").read_text())
+    assert info["camera"]["width"] == 64 and info["camera"]["height"] == 48
+    assert sum(info["class_histogram"].values()) == pytest.approx(1.0)
+    assert info["class_histogram"]["sky"] > 0 and info["class_histogram"]["smooth_trail"] > 0
+    depth = np.load(out / "depth.npy")
+    assert depth.shape == (48, 64) and depth.dtype == np.float32
+    assert not list(out.glob(".*"))  # no temporary files left behind
+
+
+def test_render_is_deterministic(tmp_path):
+    for name in ("a", "b"):
+        main(["render", "--seed", "2", "--out", str(tmp_path / name), "--width", "32", "--height", "32"])
+    assert (tmp_path / "a" / "labels.png").read_bytes() == (tmp_path / "b" / "labels.png").read_bytes()
+    assert (tmp_path / "a" / "rgb.png").read_bytes() == (tmp_path / "b" / "rgb.png").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["render", "--scenario", "nowhere", "--out", "X"], "unknown scenario 'nowhere'"),
+        (["render", "--width", "5", "--out", "X"], "--width/--height"),
+        (["render", "--at-m", "5000", "--out", "X"], "--at-m"),
+        (["evaluate", "--seeds", "3", "--out", "X"], "--seeds"),
+    ],
+)
+def test_bad_input_exits_2_with_a_one_line_message(tmp_path, capsys, args, needle):
+    args = [a if a != "X" else str(tmp_path / "o") for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_scenario_file_names_file_and_key(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trail:\n  width_m: -1\n")
+    assert main(["render", "--scenario", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "trail.width_m" in err and "allowed" in err
+
+
+def test_drive_writes_score_trajectory_and_video(tmp_path):
+    out = tmp_path / "d"
+    assert (
+        main(["drive", "--scenario", "trail_easy", "--seed", "0", "--out", str(out), "--max-steps", "30"])
+        == 0
+    )
+    score = json.loads((out / "score.json").read_text())
+    for key in ("success", "route_completion", "distance_m", "phantom_brakes", "phantom_brakes_per_km",
+                "phantom_brake_causes", "justified_brakes", "collisions", "missed_hazards", "mean_speed_mps",
+                "driving_score", "events"):  # fmt: skip
+        assert key in score
+    assert score["distance_m"] > 5.0 and score["steps"] == 30
+    assert (out / "trajectory.png").stat().st_size > 0
+    video = [p for p in out.iterdir() if p.suffix in (".mp4", ".gif")]
+    assert len(video) == 1 and video[0].stat().st_size > 0
+
+
+def test_console_script_help_lists_the_commands():
+    out = subprocess.run(
+        [sys.executable, "-m", "offroad_sim.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    for cmd in ("render", "drive", "evaluate", "bench"):
+        assert cmd in out.stdout

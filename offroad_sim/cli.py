@@ -74,6 +74,20 @@ def _seed_range(text: str) -> range:
     return range(a, b)
 
 
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.dataset import write_dataset
+
+    scenarios = [s for s in args.scenario.split(",") if s]
+    m = write_dataset(
+        scenarios, _seed_range(args.seeds), args.out, frames_per_world=args.frames, size=(args.width, args.height),
+        val_fraction=args.val_fraction, test_fraction=args.test_fraction, overwrite=args.overwrite,
+    )  # fmt: skip
+    print(
+        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['worlds'])} worlds to {args.out}"
+    )
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offroad_sim.eval.bench import run_benchmark
 
@@ -133,6 +147,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--perception", default="oracle")
     p.add_argument("--out", default=None, help="JSON output path")
     p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")
+    p.add_argument(
+        "--scenario", default="trail_easy,trail_rough,shadow_trail,rock_on_trail", help="comma-separated"
+    )
+    p.add_argument("--seeds", default="100:140", help="world seeds A:B, cut into train/val/test blocks")
+    p.add_argument("--frames", type=int, default=20, help="frames recorded per world")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--width", type=int, default=128)
+    p.add_argument("--height", type=int, default=128)
+    p.add_argument("--val-fraction", type=float, default=0.15)
+    p.add_argument("--test-fraction", type=float, default=0.15)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_cmd_dataset)
 
     p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
     p.add_argument("--scenario", default="trail_easy")

@@ -40,6 +40,38 @@ def _drive_ahead(sim: Simulation) -> None:
     sim.reset(Pose2(*sim.world.trail.point_at(20.0)))
 
 
+def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200) -> dict:
+    """Oracle pilot + env at 128 px: physics, rendering, labels, traversability and controller per step."""
+    import gymnasium as gym
+
+    from offroad_sim.control.pilot import Pilot
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.perception.segmenter import OracleSegmenter
+
+    env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
+    try:
+        obs, info = env.reset(seed=seed)
+        pilot = Pilot(OracleSegmenter(lambda: env.unwrapped.frame.labels), env.unwrapped.camera)
+        times = []
+        for _ in tqdm(range(steps), desc="closed loop", unit="step"):
+            t0 = time.perf_counter()
+            action = pilot.step(obs["rgb"], info["speed_mps"], depth=obs["depth_dm"][..., 0] / 10.0).action
+            obs, _, terminated, truncated, info = env.step(action)
+            times.append(time.perf_counter() - t0)
+            if terminated or truncated:
+                obs, info = env.reset(seed=seed)
+                pilot.reset()
+    finally:
+        env.close()
+    med = float(np.median(times))
+    return {
+        "steps": steps,
+        "step_ms_median": med * 1e3,
+        "steps_per_s_median": 1.0 / med,
+        "target_steps_per_s": 50.0,
+    }
+
+
 def run_benchmark(
     scenario: str = "trail_easy",
     *,
@@ -72,6 +104,8 @@ def run_benchmark(
         rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
         sim.close()
 
+    loop = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200)
+
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
     result = {
         "config": {
@@ -85,7 +119,9 @@ def run_benchmark(
         },
         "physics": {"steps_per_s": physics_sps, "realtime_factor": physics_sps * 0.005},
         "render": rows,
+        "closed_loop": loop,
         "summary": {
+            "closed_loop_oracle_steps_per_s_128px": round(loop["steps_per_s_median"], 1),
             "physics_steps_per_s": round(physics_sps, 1),
             "rgb_depth_labels_128px_baked_shadows_ms": round(key["rgb_depth_labels_ms"], 2),
             "target_ms": 15.0,

@@ -87,6 +87,7 @@ def build_model(
     shadows: str | None = None,
     offscreen: tuple[int, int] = (320, 240),
     texture: np.ndarray | None = None,
+    sun_colour: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> BuiltModel:
     """Compiles the MuJoCo model of ``world`` with the vehicle from ``assets/vehicle.xml``.
 
@@ -97,6 +98,7 @@ def build_model(
         offscreen: (width, height) of the largest other view rendered (the chase camera) [px].
         texture: ground texture (R, C, 3) uint8 aligned with the raster; default ``ground_texture(world)``
             (with baked shadows when ``shadows`` is ``baked``).
+        sun_colour: RGB tint multiplying the sun's diffuse intensity (dataset appearance variation).
     """
     sc = world.scenario
     shadows = sc.sun.shadows if shadows is None else shadows
@@ -204,7 +206,7 @@ def build_model(
         pos=(-sun * 60.0).tolist(),
         dir=sun.tolist(),
         castshadow=int(realtime),
-        diffuse=[sc.sun.intensity] * 3,
+        diffuse=[sc.sun.intensity * c for c in sun_colour],
         ambient=[0.0] * 3,
         specular=[0.1] * 3,
     )

@@ -69,6 +69,8 @@ class Simulation:
         chase_size: (width, height) of the chase view [px].
         physics_dt: physics time step [s].
         cull: leave geoms outside the forward camera's view out of its render.
+        texture: ground texture override (see ``build_model``).
+        sun_colour: RGB tint of the sunlight.
     """
 
     def __init__(
@@ -80,11 +82,15 @@ class Simulation:
         chase_size: tuple[int, int] = (320, 240),
         physics_dt: float = 0.005,
         cull: bool = True,
+        texture: np.ndarray | None = None,
+        sun_colour: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> None:
         self.world = world
         self.camera = camera or camera_spec_for(world)
         self.chase_size = chase_size
-        self.built = build_model(world, self.camera, shadows=shadows, offscreen=chase_size)
+        self.built = build_model(
+            world, self.camera, shadows=shadows, offscreen=chase_size, texture=texture, sun_colour=sun_colour
+        )
         self.model = self.built.model
         self.model.opt.timestep = physics_dt
         self.data = mujoco.MjData(self.model)

@@ -10,11 +10,8 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 
-from offroad_sim.world.scenario import SHADOW_MODES, ScenarioError
-
-
-class InputError(ValueError):
-    """Bad command-line input."""
+from offroad_sim.errors import InputError
+from offroad_sim.world.scenario import SHADOW_MODES
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -78,6 +75,8 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     from offroad_sim.eval.dataset import write_dataset
 
     scenarios = [s for s in args.scenario.split(",") if s]
+    if not scenarios:
+        raise InputError("--scenario: expected one or more comma-separated scenario names")
     m = write_dataset(
         scenarios, _seed_range(args.seeds), args.out, frames_per_world=args.frames, size=(args.width, args.height),
         val_fraction=args.val_fraction, test_fraction=args.test_fraction, overwrite=args.overwrite,
@@ -94,6 +93,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     result = run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
     print(json.dumps(result["summary"], indent=2))
     return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -136,8 +145,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--perception", default="oracle", help="oracle, default (shipped model) or a checkpoint folder"
     )
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--camera-px", type=int, default=128, help="forward camera size [px]")
-    p.add_argument("--max-steps", type=int, default=None, help="stop after this many control steps")
+    p.add_argument(
+        "--camera-px",
+        type=int,
+        default=128,
+        choices=range(16, 1025),
+        metavar="16..1024",
+        help="forward camera size [px]",
+    )
+    p.add_argument("--max-steps", type=_positive_int, default=None, help="stop after this many control steps")
     p.add_argument("--no-video", action="store_true", help="skip drive.mp4")
     p.set_defaults(func=_cmd_drive)
 
@@ -153,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenario", default="trail_easy,trail_rough,shadow_trail,rock_on_trail", help="comma-separated"
     )
     p.add_argument("--seeds", default="100:140", help="world seeds A:B, cut into train/val/test blocks")
-    p.add_argument("--frames", type=int, default=20, help="frames recorded per world")
+    p.add_argument("--frames", type=_positive_int, default=20, help="frames recorded per world")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--width", type=int, default=128)
     p.add_argument("--height", type=int, default=128)
@@ -164,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
     p.add_argument("--scenario", default="trail_easy")
-    p.add_argument("--repeats", type=int, default=30, help="frames timed per configuration")
+    p.add_argument("--repeats", type=_positive_int, default=30, help="frames timed per configuration")
     p.add_argument("--out", default="bench.json", help="JSON output path")
     p.add_argument("--quick", action="store_true", help="fewer configurations and repeats (smoke test)")
     p.set_defaults(func=_cmd_bench)
@@ -177,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except (ScenarioError, InputError, ValueError, FileNotFoundError) as err:
+    except InputError as err:
         print(f"offroad-sim {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -4,25 +4,24 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Calls ``write(tmp_path)`` and renames the result to ``path``; no partial file on failure."""
+    """Calls ``write(tmp_path)`` and renames the result to ``path``; no partial file on failure.
+
+    The temporary file is created with mode 0666 minus the umask (as ``open`` would), in the same
+    folder, so the rename is atomic.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file ordinary permissions
+    tmp_path = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
+    os.close(os.open(tmp_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
     try:
         write(tmp_path)
         os.replace(tmp_path, path)

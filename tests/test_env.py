@@ -87,6 +87,14 @@ def test_same_seed_same_episode():
     assert not np.array_equal(a[0][0], c[0][0])
 
 
+def test_same_seed_same_episode_score():
+    from offroad_sim.eval.episode import run_episode
+
+    a = run_episode("shadow_trail", 4, max_steps=40, progress=False).score
+    b = run_episode("shadow_trail", 4, max_steps=40, progress=False).score
+    assert a == b and a["distance_m"] > 10.0
+
+
 def test_pickles_and_unpickles_into_a_working_env():
     env = gym.make(ENV_ID, scenario="shadow_trail", obs_type="labels", **SMALL)
     env.reset(seed=0)

@@ -49,8 +49,10 @@ def test_top_down_labels_match_the_raster(down_sim):
     t = -pos[2] / rays[..., 2]
     hit = pos + rays * t[..., None]
     expected = sim.world.ground_class_at(hit[..., 0], hit[..., 1])
+    # Only a pixel whose ground point lies within the depth buffer's precision (~1 mm) of a cell
+    # boundary may differ: allow at most 0.1 % of the pixels.
     agree = np.mean(frame.labels == expected)
-    assert agree > 0.995, agree
+    assert agree >= 0.999, agree
     # Depth is planar z in metres: the ground lies camera-height below the lens.
     assert np.median(frame.depth) == pytest.approx(pos[2], rel=0.01)
     # Every pixel whose ray hits the north-east quadrant is smooth trail.
@@ -98,6 +100,18 @@ def test_props_at_known_places_are_labelled_from_the_segmentation_pass():
         assert not (sim.render_front().labels == OBSTACLE).any()
     finally:
         sim.close()
+
+
+def test_closing_one_simulation_leaves_another_intact():
+    world = make_world(props=(rock(3.0, 1.0),))
+    a = Simulation(world, CameraSpec(width=64, height=64), shadows="off")
+    b = Simulation(world, CameraSpec(width=64, height=64), shadows="off")
+    a.render_front()
+    before = b.render_front()
+    a.close()
+    after = b.render_front()
+    b.close()
+    assert np.array_equal(before.depth, after.depth) and np.array_equal(before.labels, after.labels)
 
 
 def test_rendering_is_deterministic():

@@ -49,10 +49,13 @@ def test_forced_brake_on_a_clear_trail_is_a_phantom_brake_with_its_cause():
             if "mud" in info["corridor_confounders"]:
                 break
         assert "mud" in info["corridor_confounders"] and not info["hazard_ahead"]
-        events, info = _run(env, [BRAKE] * 3)
-        phantom = [e for e in events if e["kind"] == "phantom_brake"]
-        assert len(phantom) == 1 and phantom[0]["cause"] == "mud"
-        assert info["reward_info"]["phantom_brake"] == 0.0  # only on the onset step
+        _, _, _, _, info = env.step(BRAKE)
+        assert [e["kind"] for e in info["events"]] == ["phantom_brake"] and info["events"][0][
+            "cause"
+        ] == "mud"
+        assert info["reward_info"]["phantom_brake"] < 0  # the env's reward agrees with the scorer
+        events, info = _run(env, [BRAKE] * 2)
+        assert events == [] and info["reward_info"]["phantom_brake"] == 0.0  # only the onset counts
         events, info = _run(env, [np.zeros(2, np.float32)] * 590)  # coast to the time limit
         score = info["episode_score"]
         assert score["phantom_brakes"] == 1 and score["phantom_brake_causes"]["mud"] == 1
@@ -73,8 +76,11 @@ def test_brake_before_a_rock_is_justified():
             if info["hazard_ahead"]:
                 break
         assert info["hazard_ahead"] and info["hazard_distance_m"] < info["corridor_length_m"]
+        _, _, _, _, info = env.step(BRAKE)
+        assert [e["kind"] for e in info["events"]] == ["justified_brake"]
+        assert info["reward_info"]["phantom_brake"] == 0.0
         events, info = _run(env, [BRAKE] * 30)
-        assert [e["kind"] for e in events] == ["justified_brake"]
+        assert events == []
         assert abs(info["speed_mps"]) < 0.1 and not info["collision"]
     finally:
         env.close()

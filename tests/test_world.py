@@ -39,8 +39,10 @@ def test_world_is_consistent(name):
 
 def test_different_seeds_look_different():
     a, b = generate_world("trail_easy", 0), generate_world("trail_easy", 1)
-    assert np.mean(a.classes != b.classes) > 0.05 if a.classes.shape == b.classes.shape else True
-    assert not np.allclose(a.trail.points[-1], b.trail.points[-1])
+    assert a.fingerprint() != b.fingerprint()
+    assert not np.allclose(a.trail.points[-1], b.trail.points[-1])  # the trail bends elsewhere
+    assert abs(a.trail.tangent_yaw[0] - b.trail.tangent_yaw[0]) > 1e-3
+    assert {(p.kind, round(p.x, 3)) for p in a.props} != {(p.kind, round(p.x, 3)) for p in b.props}
 
 
 def test_stages_are_independent_streams():
@@ -85,6 +87,24 @@ def test_tile_must_divide_into_cells(tmp_path):
     path.write_text("terrain:\n  cell_m: 0.3\n  tile_m: 16.0\n")
     with pytest.raises(ScenarioError, match="tile_m"):
         generate_world(path, 0)
+
+
+def test_raster_cell_must_divide_the_tile(tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_text("raster_cell_m: 0.07\n")
+    with pytest.raises(ScenarioError, match="raster_cell_m"):
+        generate_world(path, 0)
+
+
+def test_props_stay_on_the_map_with_a_small_margin_and_low_sun(tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_text(
+        "terrain:\n  margin_m: 5\nconfounders:\n  shadow_trees: 20\n"
+        "sun:\n  elevation_deg: 10\n  azimuth_deg: 90\n  azimuth_relative_to_trail: true\n"
+    )
+    for seed in range(3):
+        w = generate_world(path, seed)
+        assert all(w.inside(p.x, p.y) for p in w.props)
 
 
 def test_negative_seed_rejected():

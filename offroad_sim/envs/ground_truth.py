@@ -66,7 +66,6 @@ class GroundTruth:
         rows = np.flatnonzero(blocked.any(axis=1))
         distance = float(rows[0] * SAMPLE_M) if len(rows) else math.inf
         bits = self.world.confounder_mask[r, c]
-        kinds = []
         first: dict[str, int] = {}
         for kind, bit in CONFOUNDER_BITS.items():
             hit = np.flatnonzero(((bits & bit) > 0).any(axis=1))

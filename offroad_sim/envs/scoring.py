@@ -9,8 +9,10 @@ Definitions (the one place they live):
       into a phantom one). Its cause is the nearest confounder kind in the corridor, else the first
       one in view, else ``none``.
     * A **justified brake** is an onset with a hazard in the corridor.
-    * A **missed hazard** is a collision, or an entry into non-traversable ground, with no braking
-      onset in the preceding ``MISSED_HAZARD_WINDOW_S``.
+    * A **missed hazard** is a collision, or an entry into non-traversable ground, without braking
+      at any time in the preceding ``MISSED_HAZARD_WINDOW_S``.
+    * The ground-truth corridor is straight ahead of the vehicle; in a tight bend it can reach
+      roadside vegetation the trail bends away from, so a few brakes there count as justified.
     * ``driving_score = route_completion * penalty``, ``penalty = 1 / (1 + sum_i c_i * n_i)`` with the
       coefficients in ``PENALTY_COEFFICIENTS`` (additive, in the spirit of the CARLA leaderboard 2.1).
 """
@@ -54,6 +56,11 @@ class BrakeOnsetDetector:
         return braking, onset
 
 
+def brake_justified(hazard_before: bool, hazard_after: bool) -> bool:
+    """An onset is justified when the corridor held a hazard at the state acted on or after the step."""
+    return bool(hazard_before or hazard_after)
+
+
 def phantom_cause(info: dict[str, Any]) -> str:
     """Cause of a phantom brake: nearest confounder in the corridor, else in view, else ``none``."""
     for key in ("corridor_confounders", "confounders_in_view"):
@@ -88,7 +95,7 @@ class TraversalScore(gym.Wrapper):
         self._events: list[dict[str, Any]] = []
         self._counts: Counter[str] = Counter()
         self._causes: Counter[str] = Counter({c: 0 for c in CAUSES})
-        self._last_onset_t = -np.inf
+        self._last_brake_t = -np.inf
         self._prev_speed: float | None = None
         self._prev_t: float | None = None
         self._prev_collision = False
@@ -118,19 +125,20 @@ class TraversalScore(gym.Wrapper):
         self._prev_speed, self._prev_t = speed, t
         tb = float(np.asarray(action, dtype=np.float64).reshape(-1)[1])
         collision = bool(info["collision"])
-        _, onset = self._detector.update(tb, decel, impact=collision)
+        braking, onset = self._detector.update(tb, decel, impact=collision)
         pos = {"t": round(t, 3), "x": float(info.get("x", np.nan)), "y": float(info.get("y", np.nan))}
         events: list[dict[str, Any]] = []
+        if braking:
+            self._last_brake_t = t
         if onset:
-            self._last_onset_t = t
-            if info["hazard_ahead"] or self._prev_hazard:
+            if brake_justified(self._prev_hazard, info["hazard_ahead"]):
                 events.append({"kind": "justified_brake", **pos, "speed_mps": speed})
             else:
                 cause = phantom_cause(info)
                 events.append({"kind": "phantom_brake", **pos, "cause": cause, "speed_mps": speed})
                 self._causes[cause] += 1
         blocked = bool(info.get("entered_non_traversable", False))
-        unwarned = t - self._last_onset_t > MISSED_HAZARD_WINDOW_S
+        unwarned = t - self._last_brake_t > MISSED_HAZARD_WINDOW_S
         if collision and not self._prev_collision:
             events.append({"kind": "collision", **pos, "speed_mps": speed})
             if unwarned:

@@ -32,8 +32,9 @@ from gymnasium.utils import EzPickle
 
 from offroad_sim.classes import NUM_CLASSES
 from offroad_sim.envs.ground_truth import GroundTruth
-from offroad_sim.envs.scoring import BrakeOnsetDetector
-from offroad_sim.geometry import CameraSpec
+from offroad_sim.envs.scoring import BrakeOnsetDetector, brake_justified
+from offroad_sim.errors import InputError
+from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import generate_world, load_scenario
 
 COLLISION_PENALTY = 10.0
@@ -83,15 +84,15 @@ class TrailNavEnv(gym.Env, EzPickle):
             terminate_on_collision, shadows, chase_width, chase_height,
         )  # fmt: skip
         if obs_type not in OBS_TYPES:
-            raise ValueError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
+            raise InputError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode: {render_mode!r} is not allowed; allowed: None, rgb_array")
+            raise InputError(f"render_mode: {render_mode!r} is not allowed; allowed: None, rgb_array")
         if not (16 <= camera_width <= 1024 and 16 <= camera_height <= 1024):
-            raise ValueError(
+            raise InputError(
                 f"camera_width/camera_height: {camera_width}x{camera_height} out of range 16..1024 px"
             )
         if not 1.0 <= control_hz <= 100.0:
-            raise ValueError(f"control_hz: {control_hz} out of range 1..100 Hz")
+            raise InputError(f"control_hz: {control_hz} out of range 1..100 Hz")
         self.scenario = load_scenario(scenario)
         self.obs_type = obs_type
         self.render_mode = render_mode
@@ -99,14 +100,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.terminate_on_collision = terminate_on_collision
         self.shadows = shadows
         self.chase_size = (chase_width, chase_height)
-        cam = self.scenario.camera
-        self.camera = CameraSpec(
-            width=camera_width,
-            height=camera_height,
-            fovy_deg=cam.fovy_deg,
-            height_m=cam.height_m,
-            pitch_deg=cam.pitch_deg,
-        )
+        self.camera = camera_spec_for(self.scenario, camera_width, camera_height)
         h, w = camera_height, camera_width
         rgb = spaces.Box(0, 255, (h, w, 3), np.uint8)
         labels = spaces.Box(0, 255, (h, w, 1), np.uint8)  # class ids 0..7; [0, 255] keeps it an image space
@@ -137,8 +131,6 @@ class TrailNavEnv(gym.Env, EzPickle):
         """
         super().reset(seed=seed)
         world_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
-        from offroad_sim.sim.simulation import Simulation  # MuJoCo is imported on first use
-
         if self.sim is not None:
             self.sim.close()
         given = (options or {}).get("world")
@@ -156,6 +148,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._was_blocked = False
         self.frame = self.sim.render_front()
         info = self._info(state, collision=False, blocked=False, braking=False)
+        self._prev_hazard = info["hazard_ahead"]
         return self._observation(state, 0.0), info
 
     def step(self, action):
@@ -164,13 +157,16 @@ class TrailNavEnv(gym.Env, EzPickle):
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
         self.sim.apply_action(float(action[0]), float(action[1]))
         collision = False
-        for _ in range(COLLISION_CHECKS_PER_STEP):
-            self.sim.step(self.control_dt / COLLISION_CHECKS_PER_STEP)
-            collision |= bool(self.sim.obstacle_contacts())
+        n_total = max(1, round(self.control_dt / self.sim.model.opt.timestep))
+        for n in np.diff(np.linspace(0, n_total, COLLISION_CHECKS_PER_STEP + 1).round().astype(int)):
+            if n:
+                self.sim.step_physics(n)
+                collision |= bool(self.sim.obstacle_contacts())
+        dt = n_total * self.sim.model.opt.timestep
         self._last_action = action
         state = self.sim.state()
-        decel = (self._prev_speed - state.speed_mps) / self.control_dt
-        yaw_rate = math.remainder(state.yaw - self._prev_yaw, 2 * math.pi) / self.control_dt
+        decel = (self._prev_speed - state.speed_mps) / dt
+        yaw_rate = math.remainder(state.yaw - self._prev_yaw, 2 * math.pi) / dt
         self._prev_speed, self._prev_yaw = state.speed_mps, state.yaw
         braking, onset = self._detector.update(float(action[1]), decel, impact=collision)
         blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
@@ -185,10 +181,13 @@ class TrailNavEnv(gym.Env, EzPickle):
         reward_info = {
             "progress": progress,
             "collision": -COLLISION_PENALTY if collision else 0.0,
-            "off_trail": 0.0 if info["on_trail"] else -OFF_TRAIL_PENALTY_PER_S * self.control_dt,
-            "phantom_brake": -PHANTOM_BRAKE_PENALTY if onset and not info["hazard_ahead"] else 0.0,
+            "off_trail": 0.0 if info["on_trail"] else -OFF_TRAIL_PENALTY_PER_S * dt,
+            "phantom_brake": 0.0
+            if not onset or brake_justified(self._prev_hazard, info["hazard_ahead"])
+            else -PHANTOM_BRAKE_PENALTY,
             "non_traversable": -NON_TRAVERSABLE_PENALTY if new_block else 0.0,
         }
+        self._prev_hazard = info["hazard_ahead"]
         reward = float(sum(reward_info.values()))
         info["reward_info"] = reward_info
         rolled = state.up_z < ROLLOVER_UP_Z

@@ -55,7 +55,7 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200) -> dict:
         times = []
         for _ in tqdm(range(steps), desc="closed loop", unit="step"):
             t0 = time.perf_counter()
-            action = pilot.step(obs["rgb"], info["speed_mps"], depth=obs["depth_dm"][..., 0] / 10.0).action
+            action = pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth).action
             obs, _, terminated, truncated, info = env.step(action)
             times.append(time.perf_counter() - t0)
             if terminated or truncated:
@@ -87,22 +87,29 @@ def run_benchmark(
     world = generate_world(scenario, seed)
 
     sim = Simulation(world, camera_spec_for(world, 128, 128))
-    sim.apply_action(0.0, 0.6)
-    n_steps = 200 if quick else 2000
-    t0 = time.perf_counter()
-    sim.step(n_steps * sim.model.opt.timestep)
-    physics_sps = n_steps / (time.perf_counter() - t0)
-    sim.close()
+    try:
+        sim.apply_action(0.0, 0.6)
+        n_steps = 200 if quick else 1000
+        rates = []
+        for _ in range(3 if quick else 7):
+            t0 = time.perf_counter()
+            sim.step_physics(n_steps)
+            rates.append(n_steps / (time.perf_counter() - t0))
+        physics_sps = float(np.median(rates))
+    finally:
+        sim.close()
 
     rows = []
     jobs = [(s, sh) for sh in shadows for s in sizes]
     for size, mode in tqdm(jobs, desc="render configurations", unit="cfg"):
         sim = Simulation(world, camera_spec_for(world, size, size), shadows=mode)
-        _drive_ahead(sim)
-        rgb = _median_ms(lambda sim=sim: sim.render_front(depth=False, labels=False), repeats)
-        full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
+        try:
+            _drive_ahead(sim)
+            rgb = _median_ms(lambda sim=sim: sim.render_front(depth=False, labels=False), repeats)
+            full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
+        finally:
+            sim.close()
         rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
-        sim.close()
 
     loop = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200)
 

@@ -25,7 +25,7 @@ def run_campaign(
         "summary": {
             "scenario": scenario,
             "perception": perception,
-            "seeds": [seeds[0], seeds[-1] + 1],
+            "seeds": seeds,
             **summarize(scores),
         },
         "episodes": scores,

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from offroad_sim.classes import NUM_CLASSES, PALETTE, colorize
 from offroad_sim.control.pilot import Pilot
+from offroad_sim.errors import InputError
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.io import write_json, write_png
 from offroad_sim.perception.segmenter import OracleSegmenter
@@ -100,12 +101,12 @@ def split_seeds(seeds: Sequence[int], val_fraction: float, test_fraction: float)
     """Cuts a seed list into disjoint train / val / test blocks (val and test at least one seed each)."""
     n = len(seeds)
     if n < 3:
-        raise ValueError(f"--seeds: need at least 3 world seeds for train/val/test, got {n}")
+        raise InputError(f"--seeds: need at least 3 world seeds for train/val/test, got {n}")
     n_test = max(1, round(n * test_fraction))
     n_val = max(1, round(n * val_fraction))
     n_train = n - n_val - n_test
     if n_train < 1:
-        raise ValueError(f"--seeds: {n} seeds leave no training world with these fractions")
+        raise InputError(f"--seeds: {n} seeds leave no training world with these fractions")
     seeds = list(seeds)
     return {
         "train": seeds[:n_train],
@@ -179,14 +180,17 @@ def write_dataset(
     """Records a dataset; returns the manifest. Each world seed is driven once per scenario."""
     out = Path(out_dir)
     if out.exists() and not overwrite:
-        raise ValueError(f"--out: {out} exists; pass --overwrite to replace it")
+        raise InputError(f"--out: {out} exists; pass --overwrite to replace it")
     if frames_per_world < 1:
-        raise ValueError(f"--frames: expected at least 1 frame per world, got {frames_per_world}")
+        raise InputError(f"--frames: expected at least 1 frame per world, got {frames_per_world}")
     for name in scenarios:
         load_scenario(name)  # fail on a bad scenario before any work
     splits = split_seeds(seeds, val_fraction, test_fraction)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0o022)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700
     counts = {s: 0 for s in SPLITS}
     pixels = np.zeros(NUM_CLASSES, dtype=np.int64)
     worlds: list[dict[str, Any]] = []
@@ -217,9 +221,11 @@ def write_dataset(
             "worlds": worlds,
         }
         write_json(tmp / "manifest.json", manifest)
+        old = out.with_name(f".{out.name}.old")
         if out.exists():
-            shutil.rmtree(out)
+            os.replace(out, old)  # keep the old data set until the new one is in place
         os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -14,6 +14,8 @@ from tqdm import tqdm
 
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.envs import ENV_ID
+from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
+from offroad_sim.errors import InputError
 from offroad_sim.eval.plots import overlay, world_map
 from offroad_sim.io import atomic_write, save_figure, write_json
 from offroad_sim.perception.segmenter import OracleSegmenter, Segmenter
@@ -37,6 +39,8 @@ def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
     """``oracle`` (ground truth of the env's current frame), ``default`` or a checkpoint folder."""
     if perception == "oracle":
         return OracleSegmenter(lambda: env.unwrapped.frame.labels)
+    if perception != "default" and not Path(perception).is_dir():
+        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
     from offroad_sim.perception.inference import load_segmenter
 
     return load_segmenter(perception)
@@ -111,7 +115,7 @@ def run_episode(
         )
         steps = 0
         while True:
-            step = pilot.step(obs["rgb"], info["speed_mps"], depth=obs["depth_dm"][..., 0] / 10.0)
+            step = pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth)
             rgb = obs["rgb"]
             obs, _, terminated, truncated, info = env.step(step.action)
             steps += 1
@@ -196,12 +200,13 @@ def summarize(scores: list[dict[str, Any]]) -> dict[str, Any]:
     """Aggregate over episodes: success count, phantom brakes per km over all driving, totals."""
     km = sum(s["distance_m"] for s in scores) / 1000.0
     phantom = sum(s["phantom_brakes"] for s in scores)
+    rate_km = max(km, MIN_KM_FOR_RATE)
     return {
         "episodes": len(scores),
         "successes": sum(bool(s["success"]) for s in scores),
         "distance_km": km,
         "phantom_brakes": phantom,
-        "phantom_brakes_per_km": phantom / km if km > 0 else math.nan,
+        "phantom_brakes_per_km": phantom / rate_km,
         "collisions": sum(s["collisions"] for s in scores),
         "missed_hazards": sum(s["missed_hazards"] for s in scores),
         "justified_brakes": sum(s["justified_brakes"] for s in scores),

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from offroad_sim.classes import CLASS_NAMES, NUM_CLASSES, colorize
+from offroad_sim.errors import InputError
 from offroad_sim.eval.plots import depth_colormap, overlay, world_map
 from offroad_sim.io import save_figure, write_json, write_npy, write_png
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
@@ -28,10 +29,10 @@ def render_snapshot(
     ``rgb.png``, ``labels.png``, ``overlay.png``, ``depth.png``, ``depth.npy``, ``world.png`` and
     ``frame.json`` into ``out_dir``. Returns the frame.json content."""
     if width < 16 or height < 16 or width > 2048 or height > 2048:
-        raise ValueError(f"--width/--height: {width}x{height} is out of range; allowed: 16..2048 px")
+        raise InputError(f"--width/--height: {width}x{height} is out of range; allowed: 16..2048 px")
     world = generate_world(scenario, seed)
     if at_m is not None and not 0.0 <= at_m <= world.trail.length_m:
-        raise ValueError(f"--at-m: {at_m} is out of range; allowed: 0..{world.trail.length_m:.1f} m")
+        raise InputError(f"--at-m: {at_m} is out of range; allowed: 0..{world.trail.length_m:.1f} m")
     camera = camera_spec_for(world, width, height)
     sim = Simulation(world, camera, shadows=shadows)
     try:

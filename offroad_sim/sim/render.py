@@ -9,6 +9,7 @@ the shadows of trees) are left out of both passes: that is most of the cost unde
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -17,11 +18,11 @@ import numpy as np
 from offroad_sim.classes import SKY
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.sim.gl import make_context, mujoco
-from offroad_sim.sim.mjcf import GROUP_HIDDEN, TERRAIN, BuiltModel
+from offroad_sim.sim.mjcf import GROUP_HIDDEN, GROUP_PROPS, GROUP_TERRAIN, GROUP_VEHICLE, TERRAIN, BuiltModel
 from offroad_sim.world.types import World, kinds_from_mask
 
-_FRONT_GROUPS = (1, 1, 0, 0, 0, 0)  # terrain, props; not the ego vehicle
-_CHASE_GROUPS = (1, 1, 1, 0, 0, 0)  # terrain, props, vehicle
+_FRONT_GROUPS = (GROUP_TERRAIN, GROUP_PROPS)  # not the ego vehicle
+_CHASE_GROUPS = (GROUP_TERRAIN, GROUP_PROPS, GROUP_VEHICLE)
 
 
 @dataclass(frozen=True)
@@ -62,8 +63,8 @@ class FrameRenderer:
         self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = 1
         self._opt_front, self._opt_chase = mujoco.MjvOption(), mujoco.MjvOption()
-        self._opt_front.geomgroup[:] = _FRONT_GROUPS
-        self._opt_chase.geomgroup[:] = _CHASE_GROUPS
+        for opt, groups in ((self._opt_front, _FRONT_GROUPS), (self._opt_chase, _CHASE_GROUPS)):
+            opt.geomgroup[:] = [int(g in groups) for g in range(len(opt.geomgroup))]
         self._pert = mujoco.MjvPerturb()
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -88,9 +89,14 @@ class FrameRenderer:
     def close(self) -> None:
         """Frees the GL context (also done when garbage-collected)."""
         if self._ctx is not None:
+            self._ctx.make_current()  # free this renderer's buffers, not those of the current context
             self._con.free()
             self._ctx.free()
             self._ctx = None
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown: GL may already be gone
+            self.close()
 
     def _visible(
         self, centres: np.ndarray, radii: np.ndarray, pos: np.ndarray, rot: np.ndarray

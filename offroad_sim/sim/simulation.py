@@ -12,6 +12,7 @@ from offroad_sim.sim.gl import mujoco
 from offroad_sim.sim.mjcf import build_model
 from offroad_sim.sim.render import Frame, FrameRenderer
 from offroad_sim.vehicle import VEHICLE, ackermann_angles
+from offroad_sim.world.scenario import Scenario
 from offroad_sim.world.types import Pose2, World
 
 SETTLE_S = 0.6  # physics time to settle the suspension at reset, brakes on [s]
@@ -51,9 +52,9 @@ def _quat_ypr(yaw: float, pitch: float, roll: float) -> np.ndarray:
     return out
 
 
-def camera_spec_for(world: World, width: int = 128, height: int = 128) -> CameraSpec:
-    """The forward CameraSpec a world's scenario asks for, at ``width`` x ``height`` px."""
-    cam = world.scenario.camera
+def camera_spec_for(world: World | Scenario, width: int = 128, height: int = 128) -> CameraSpec:
+    """The forward CameraSpec a scenario (or a world's scenario) asks for, at ``width`` x ``height`` px."""
+    cam = (world.scenario if isinstance(world, World) else world).camera
     return CameraSpec(
         width=width, height=height, fovy_deg=cam.fovy_deg, height_m=cam.height_m, pitch_deg=cam.pitch_deg
     )
@@ -151,8 +152,12 @@ class Simulation:
         self.model.dof_frictionloss[self._wheel_dofs] = BRAKE_TORQUE_NM * max(-tb, 0.0)
 
     def step(self, duration_s: float) -> None:
-        """Advances physics by ``duration_s`` (a whole number of physics steps)."""
-        mujoco.mj_step(self.model, self.data, nstep=max(1, int(round(duration_s / self.model.opt.timestep))))
+        """Advances physics by ``duration_s`` (rounded to a whole number of physics steps, at least one)."""
+        self.step_physics(max(1, int(round(duration_s / self.model.opt.timestep))))
+
+    def step_physics(self, n: int) -> None:
+        """Advances physics by exactly ``n`` physics steps."""
+        mujoco.mj_step(self.model, self.data, nstep=int(n))
 
     # ------------------------------------------------------------------ state
     def state(self) -> VehicleState:

@@ -55,6 +55,11 @@ def generate_world(scenario: Scenario | str, seed: int) -> World:
         raise ScenarioError(
             f"{sc.name}: terrain.tile_m ({t.tile_m}) must be a multiple of terrain.cell_m ({t.cell_m})"
         )
+    tile_texels = t.tile_m / sc.raster_cell_m
+    if abs(tile_texels - round(tile_texels)) > 1e-6:
+        raise ScenarioError(
+            f"{sc.name}: raster_cell_m ({sc.raster_cell_m}) must divide terrain.tile_m ({t.tile_m}) into whole cells"
+        )
     rng_trail, rng_terrain, rng_raster, rng_conf, rng_props, rng_shadow = (
         np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(6)
     )
@@ -530,9 +535,11 @@ def _place_props(
             canopy_h += 1.0  # too close to the trail: a taller tree throws a longer shadow
         else:
             continue
-        if grid.x0 < tx < grid.x0 + grid.classes.shape[1] * grid.raster_cell_m and far_from_trunks(
-            tx, ty, 2.0
-        ):
+        inside = (
+            grid.x0 + 1.0 < tx < grid.x0 + grid.classes.shape[1] * grid.raster_cell_m - 1.0
+            and grid.y0 + 1.0 < ty < grid.y0 + grid.classes.shape[0] * grid.raster_cell_m - 1.0
+        )
+        if inside and far_from_trunks(tx, ty, 2.0):
             g = ground(tx, ty)
             props.append(_tree(float(tx), float(ty), g, max(canopy_h - g - 0.6 * 1.9, 2.5), rng_shadow))
             trunks.append((float(tx), float(ty)))

@@ -15,12 +15,13 @@ from typing import Any, get_type_hints
 
 import yaml
 
+from offroad_sim.errors import InputError
 from offroad_sim.resources import data_dir
 
 SHADOW_MODES = ("baked", "realtime", "off")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file or value is invalid; the message names the file and the key."""
 
 

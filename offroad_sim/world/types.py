@@ -249,17 +249,23 @@ class World:
     def fingerprint(self) -> str:
         """SHA-256 over every array and prop: equal fingerprints mean bit-identical worlds."""
         h = hashlib.sha256()
+        h.update(repr(self.scenario.to_dict()).encode())
+        t = self.trail
         for arr in (
             self.heights,
             self.classes,
             self.confounder_mask,
             self.shadow,
-            self.trail.points,
-            self.trail.rough,
+            t.points,
+            t.s,
+            t.tangent_yaw,
+            t.rough,
         ):
             h.update(np.ascontiguousarray(arr).tobytes())
         for prop in self.props:
-            h.update(repr((prop.kind, prop.x, prop.y, prop.parts)).encode())
+            h.update(repr((prop.kind, prop.x, prop.y, prop.parts, prop.footprint_class)).encode())
+            if prop.footprint is not None:
+                h.update(np.ascontiguousarray(prop.footprint).tobytes())
         for conf in self.confounders:
             h.update(conf.kind.encode())
             h.update(np.ascontiguousarray(conf.polygon).tobytes())

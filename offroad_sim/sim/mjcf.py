@@ -112,8 +112,8 @@ def build_model(
     vis.global_.offheight = max(camera.height, offscreen[1])
     vis.quality.shadowsize = SHADOW_MAP_PX if realtime else 0
     vis.quality.offsamples = 0
-    vis.quality.numslices = 16
-    vis.quality.numstacks = 10
+    vis.quality.numslices = 10  # ellipsoid/cylinder tessellation: ~40 % fewer triangles than 16/10,
+    vis.quality.numstacks = 6  # indistinguishable at camera resolution
     spec.stat.extent = EXTENT_M
     vis.map.znear = 0.05 / EXTENT_M
     vis.map.zfar = sc.camera.far_m / EXTENT_M

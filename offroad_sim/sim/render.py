@@ -21,6 +21,7 @@ from offroad_sim.sim.gl import make_context, mujoco
 from offroad_sim.sim.mjcf import GROUP_HIDDEN, GROUP_PROPS, GROUP_TERRAIN, GROUP_VEHICLE, TERRAIN, BuiltModel
 from offroad_sim.world.types import World, kinds_from_mask
 
+MIN_PIXEL_RADIUS = 0.5  # geoms whose bounding sphere projects smaller than this are left out [px]
 _FRONT_GROUPS = (GROUP_TERRAIN, GROUP_PROPS)  # not the ego vehicle
 _CHASE_GROUPS = (GROUP_TERRAIN, GROUP_PROPS, GROUP_VEHICLE)
 
@@ -105,7 +106,8 @@ class FrameRenderer:
         fwd = -p[:, 2]
         kh, kv = math.sqrt(1 + self._tan_h**2), math.sqrt(1 + self._tan_v**2)
         return (
-            (fwd > -radii)
+            (radii * self._camera.focal_px >= MIN_PIXEL_RADIUS * np.maximum(fwd, 1e-6))  # not sub-pixel
+            & (fwd > -radii)
             & (fwd < self._far + radii)
             & (np.abs(p[:, 0]) - self._tan_h * fwd < radii * kh)
             & (np.abs(p[:, 1]) - self._tan_v * fwd < radii * kv)

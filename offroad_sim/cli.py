@@ -87,6 +87,64 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_seg(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from offroad_sim.perception.train import TrainConfig, train_segmenter
+
+    cfg = TrainConfig(
+        model=args.model, data=Path(args.data), out=Path(args.out), epochs=args.epochs, augment=args.augment,
+        resume=args.resume, width=args.width, batch_size=args.batch_size, lr=args.lr, size=args.size,
+        class_set=args.class_set, seed=args.seed, threads=args.threads,
+    )  # fmt: skip
+    res = train_segmenter(cfg)
+    print(
+        f"trained {args.model} for {res.epochs} epochs in {res.wall_time_s:.0f} s; val mIoU {res.val_metrics['miou']:.3f}"
+    )
+    print(f"wrote {Path(args.out) / 'model.safetensors'} and model.json")
+    return 0
+
+
+def _cmd_eval_seg(args: argparse.Namespace) -> int:
+    from offroad_sim.perception.evaluate import evaluate_segmenter
+
+    m = evaluate_segmenter(args.checkpoint, args.data, args.out, split=args.split, threads=args.threads)
+    print(
+        f"{m['checkpoint']}: mIoU {m['miou']:.3f} on {m['num_images']} {args.split} images; ECE {m['ece']:.4f} -> "
+        f"{m['ece_after_temperature']:.4f} (T={m['temperature']:.2f}); path pixels > 99.7 %: median "
+        f"{m['path_confidence_above_99_7']['median']:.1%}; {m['latency_ms_median']:.1f} ms/frame"
+    )
+    print(f"wrote metrics.json and figures to {args.out}")
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from offroad_sim.perception import studies
+
+    if args.which == "augmentation":
+        result = studies.study_augmentation(
+            args.data,
+            args.out,
+            epochs=args.epochs,
+            steps_per_epoch=args.steps_per_epoch,
+            threads=args.threads,
+        )
+    else:
+        result = studies.study_attention(
+            args.data,
+            args.out,
+            epochs=args.epochs,
+            steps_per_epoch=args.steps_per_epoch,
+            threads=args.threads,
+        )
+    print(
+        json.dumps(
+            result.get("summary", {k: v for k, v in result.items() if k in ("budget", "files")}), indent=2
+        )
+    )
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offroad_sim.eval.bench import run_benchmark
 
@@ -178,6 +236,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_cmd_dataset)
 
+    p = sub.add_parser("train-seg", help="train a segmentation model on a YCOR-layout data set")
+    p.add_argument(
+        "--model", required=True, help="baseline_fcn, attention_fcn, psp_fcn or deeplabv3plus_resnet18"
+    )
+    p.add_argument("--data", required=True, help="data folder with train/ and val/ splits")
+    p.add_argument("--epochs", type=_positive_int, default=10)
+    p.add_argument("--out", required=True, help="output folder (checkpoint, history, TensorBoard)")
+    p.add_argument("--augment", default="none", help="augmentation preset (none or one of the paper's five)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/train_state.pt")
+    p.add_argument("--width", type=float, default=None, help="channel width multiplier")
+    p.add_argument("--batch-size", type=_positive_int, default=16)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--size", type=_positive_int, default=None, help="training sample side [px]")
+    p.add_argument("--class-set", default="ycor8", choices=("ycor8", "fcn6"))
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--threads", type=_positive_int, default=2)
+    p.set_defaults(func=_cmd_train_seg, extra_input_errors=(ValueError, FileNotFoundError))
+
+    p = sub.add_parser(
+        "eval-seg", help="evaluate a checkpoint: metrics.json, confusion, confidence, calibration"
+    )
+    p.add_argument(
+        "--checkpoint", default="default", help="checkpoint folder or 'default' (the shipped model)"
+    )
+    p.add_argument("--data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--split", default="test")
+    p.add_argument("--threads", type=_positive_int, default=None)
+    p.set_defaults(func=_cmd_eval_seg, extra_input_errors=(ValueError, FileNotFoundError))
+
+    p = sub.add_parser("study", help="reproduce the papers' studies on simulator data")
+    p.add_argument("which", choices=("augmentation", "attention"))
+    p.add_argument("--data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--epochs", type=_positive_int, default=4)
+    p.add_argument("--steps-per-epoch", type=_positive_int, default=None, help="same budget for every run")
+    p.add_argument("--threads", type=_positive_int, default=2)
+    p.set_defaults(func=_cmd_study, extra_input_errors=(ValueError, FileNotFoundError))
+
     p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
     p.add_argument("--scenario", default="trail_easy")
     p.add_argument("--repeats", type=_positive_int, default=30, help="frames timed per configuration")
@@ -193,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except InputError as err:
+    except (InputError, *getattr(args, "extra_input_errors", ())) as err:
         print(f"offroad-sim {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

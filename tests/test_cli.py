@@ -98,3 +98,34 @@ def test_console_script_help_lists_the_commands():
     )
     for cmd in ("render", "drive", "evaluate", "bench"):
         assert cmd in out.stdout
+
+
+def test_train_seg_then_eval_seg_through_the_cli(tmp_path):
+    from tests.test_train import write_dataset
+
+    data = write_dataset(tmp_path / "data", {"train": 4, "val": 2, "test": 2}, size=32)
+    run = tmp_path / "run"
+    args = ["train-seg", "--model", "psp_fcn", "--width", "0.0625", "--data", str(data), "--epochs", "1"]
+    assert main([*args, "--out", str(run), "--batch-size", "4", "--threads", "1"]) == 0
+    assert (run / "model.safetensors").is_file() and (run / "model.json").is_file()
+    out = tmp_path / "eval"
+    assert (
+        main(["eval-seg", "--checkpoint", str(run), "--data", str(data), "--out", str(out), "--threads", "1"])
+        == 0
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "miou",
+        "per_class",
+        "confusion",
+        "ece",
+        "ece_after_temperature",
+        "temperature",
+        "path_confidence_above_99_7",
+    ):
+        assert key in metrics
+    assert main(["train-seg", "--model", "nope", "--data", str(data), "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(["eval-seg", "--checkpoint", str(tmp_path / "missing"), "--data", str(data), "--out", str(out)])
+        == 2
+    )

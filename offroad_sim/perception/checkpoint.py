@@ -40,6 +40,8 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from offroad_sim.errors import InputError
+
 FORMAT_VERSION = 1
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
@@ -58,7 +60,7 @@ WRITTEN_KEYS: tuple[str, ...] = ("format_version", "weights_sha256")
 _SHOWN = 5
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(InputError):
     """A checkpoint is corrupt, incomplete or does not fit; the message names the file and field."""
 
 

@@ -38,11 +38,12 @@ from offroad_sim.classes import (
     SKY,
     SMOOTH_TRAIL,
 )
+from offroad_sim.errors import InputError
 
 IGNORE_INDEX = 255
 
 
-class PaletteError(ValueError):
+class PaletteError(InputError):
     """A palette file or table is malformed; the message names the file and the field."""
 
 

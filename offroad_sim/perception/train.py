@@ -82,7 +82,9 @@ class TrainConfig:
         out: output folder (checkpoint, state, history, TensorBoard).
         epochs: total number of epochs (with ``resume``: including the ones already done).
         augment: augmentation preset (``none``, or a key of ``augment.PRESETS``).
-        resume: continue from ``<out>/train_state.pt`` (which must exist).
+        resume: continue from ``<out>/train_state.pt`` (which must exist); ``epochs``, ``lr`` and
+            ``weight_decay`` may change, the sample-defining settings (model, augmentation, batch, size,
+            class set, seed, loss weights) may not.
         width: channel-width multiplier of the model; None: the model's default.
         options: further model build options (e.g. ``{"aspp_channels": 64}``).
         batch_size: samples per optimisation step.
@@ -122,6 +124,8 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "data", Path(self.data))
+        object.__setattr__(self, "out", Path(self.out))
         if self.model not in MODEL_NAMES:
             raise ValueError(f"model: unknown model {self.model!r}; allowed: {', '.join(MODEL_NAMES)}")
         get_preset(self.augment)
@@ -258,6 +262,7 @@ def _score(
 
 def _plot_history(history: list[dict[str, float]], splits: tuple[str, ...], path: Path) -> None:
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     epochs = [h["epoch"] for h in history]
     fig = Figure(figsize=(9.0, 3.6))
@@ -268,6 +273,7 @@ def _plot_history(history: list[dict[str, float]], splits: tuple[str, ...], path
     ax_loss.set(xlabel="epoch", ylabel="weighted cross-entropy", title="Loss")
     ax_miou.set(xlabel="epoch", ylabel="mIoU", title="Mean IoU", ylim=(0.0, 1.0))
     for ax in (ax_loss, ax_miou):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
         ax.legend()
     save_figure(path, fig)

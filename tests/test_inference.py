@@ -1,0 +1,187 @@
+"""Tests of checkpoint loading for the pilot (load_segmenter) and of eval-seg (evaluate_segmenter)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from offroad_sim.classes import CLASS_NAMES, CLASS_SETS, NON_TRAVERSABLE_LUT, PALETTE
+from offroad_sim.perception.checkpoint import META_FILE, WEIGHTS_FILE, CheckpointError, save_checkpoint
+from offroad_sim.perception.evaluate import METRICS_FILE, evaluate_segmenter
+from offroad_sim.perception.inference import (
+    DEFAULT_CHECKPOINT,
+    default_checkpoint_dir,
+    load_segmenter,
+    ycor_ids,
+)
+from offroad_sim.perception.metrics import mean_iou, per_class_f1, per_class_iou
+from offroad_sim.perception.models import build
+from offroad_sim.perception.segmenter import Segmenter
+from offroad_sim.perception.torch_data import (
+    Normalization,
+    convert_labels,
+    load_split,
+    resize_image,
+)
+from offroad_sim.perception.train import TrainConfig, train_segmenter
+from tests.test_train import TINY, write_dataset
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("data"), seed=1)
+
+
+@pytest.fixture(scope="module")
+def fcn6_checkpoint(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A checkpoint trained for one short epoch on the FCN paper's six classes."""
+    out = tmp_path_factory.mktemp("ckpt") / "fcn6_tiny"
+    train_segmenter(TrainConfig(**TINY, data=data, out=out, epochs=1, batch_size=3, class_set="fcn6"))
+    return out
+
+
+def test_ycor_ids_of_the_class_sets() -> None:
+    assert ycor_ids(CLASS_SETS["ycor8"]).tolist() == list(range(8))
+    fcn6 = ycor_ids(CLASS_SETS["fcn6"])
+    assert fcn6.tolist() == [0, 1, 2, 3, 4, 6]  # merged vegetation -> low_vegetation
+    assert NON_TRAVERSABLE_LUT[fcn6[5]]
+
+
+def test_round_trip_gives_the_in_memory_model_predictions(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = build("deeplabv3plus_resnet18", 8, width=0.125, aspp_channels=16).eval()
+    for module in model.modules():  # non-trivial batch-norm statistics must survive the round trip
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.running_mean.uniform_(-0.2, 0.2)
+            module.running_var.uniform_(0.5, 1.5)
+    norm = Normalization((0.4, 0.5, 0.45), (0.2, 0.25, 0.22))
+    meta = {
+        "architecture": "deeplabv3plus_resnet18",
+        "build_options": {"width": 0.125, "aspp_channels": 16},
+        "classes": list(CLASS_NAMES),
+        "palette": PALETTE.tolist(),
+        "input_size": [64, 64],
+        "normalization": norm.to_meta(),
+    }
+    folder = save_checkpoint(tmp_path / "tiny_deeplab", model, meta)
+    segmenter = load_segmenter(folder, threads=1)
+    assert isinstance(segmenter, Segmenter) and segmenter.name == "tiny_deeplab"
+
+    rgb = np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    with torch.inference_mode():
+        expected = torch.softmax(model(norm.to_tensor(rgb)[None])[0], dim=0).permute(1, 2, 0).numpy()
+    seg = segmenter.predict(rgb)
+    assert seg.labels.dtype == np.uint8 and seg.labels.shape == (64, 64)
+    assert seg.probabilities.dtype == np.float32 and seg.probabilities.shape == (64, 64, 8)
+    np.testing.assert_allclose(seg.probabilities, expected, atol=1e-6)
+    np.testing.assert_array_equal(seg.labels, expected.argmax(axis=-1))
+
+
+def test_fcn6_checkpoint_returns_ycor_ids_and_resizes(data: Path, fcn6_checkpoint: Path) -> None:
+    segmenter = load_segmenter(fcn6_checkpoint, threads=1)
+    assert segmenter.classes == CLASS_SETS["fcn6"].names
+    rgb = load_split(data, "test").images[0]
+    seg = segmenter.predict(rgb)
+    assert seg.probabilities.shape == (64, 64, 6)
+    np.testing.assert_allclose(seg.probabilities.sum(axis=-1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(seg.labels, ycor_ids(CLASS_SETS["fcn6"])[seg.probabilities.argmax(axis=-1)])
+    assert set(np.unique(seg.labels)) <= {0, 1, 2, 3, 4, 6}
+
+    # A frame of another size runs at the checkpoint's 64 x 64 and comes back at its own size.
+    small = resize_image(rgb, (48, 80))
+    seg_small = segmenter.predict(small)
+    assert seg_small.labels.shape == (48, 80) and seg_small.probabilities.shape == (48, 80, 6)
+    at_input = segmenter.predict(resize_image(small, (64, 64))).labels
+    rows = np.floor((np.arange(48) + 0.5) * 64 / 48).astype(int)  # nearest: centre of each output pixel
+    cols = np.floor((np.arange(80) + 0.5) * 64 / 80).astype(int)
+    np.testing.assert_array_equal(seg_small.labels, at_input[np.ix_(rows, cols)])
+    with pytest.raises(ValueError, match="uint8"):
+        segmenter.predict(rgb.astype(np.float32))
+
+
+def test_evaluate_writes_consistent_metrics(data: Path, fcn6_checkpoint: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    result = evaluate_segmenter(fcn6_checkpoint, data, out, latency_frames=5, threads=1, progress=False)
+    assert json.loads((out / METRICS_FILE).read_text()) == result
+    for key in (
+        "miou",
+        "per_class",
+        "confusion",
+        "ece",
+        "ece_after_temperature",
+        "temperature",
+        "path_confidence_above_99_7",
+        "class_set",
+        "num_images",
+        "checkpoint",
+        "latency_ms_median",
+    ):
+        assert key in result, key
+    assert result["class_set"] == "fcn6" and result["num_images"] == 2
+    assert result["checkpoint"] == str(fcn6_checkpoint)
+
+    cm = np.array(result["confusion"])
+    truth = convert_labels(load_split(data, "test").labels, CLASS_SETS["fcn6"])
+    assert cm.shape == (6, 6) and cm.sum() == truth.size == result["labelled_pixels"]
+    np.testing.assert_array_equal(cm.sum(axis=1), np.bincount(truth.ravel(), minlength=6))  # rows: true
+    iou, f1 = per_class_iou(cm), per_class_f1(cm)
+    for i, name in enumerate(CLASS_SETS["fcn6"].names):
+        scores = result["per_class"][name]
+        assert scores["iou"] == (None if np.isnan(iou[i]) else pytest.approx(iou[i]))
+        assert scores["f1"] == (None if np.isnan(f1[i]) else pytest.approx(f1[i]))
+    assert result["miou"] == pytest.approx(mean_iou(cm))
+
+    assert 0.0 <= result["ece"] <= 1.0 and 0.0 <= result["ece_after_temperature"] <= 1.0
+    assert result["temperature"] > 0.0 and result["temperature_fit"]["split"] == "val"
+    path = result["path_confidence_above_99_7"]
+    assert len(path["per_image"]) == 2 and all(0.0 <= v <= 1.0 for v in path["per_image"])
+    assert path["median"] == pytest.approx(float(np.median(path["per_image"])))
+    assert result["latency_ms_median"] > 0.0
+    for name in result["figures"].values():
+        assert (out / name).stat().st_size > 0, name
+    assert set(result["figures"]) >= {
+        "confusion",
+        "per_class",
+        "confidence_bands",
+        "reliability_before",
+        "reliability_after",
+        "path_confidence_boxplot",
+    }
+
+
+def test_corrupt_or_mismatched_checkpoints_name_the_path(fcn6_checkpoint: Path, tmp_path: Path) -> None:
+    truncated = Path(shutil.copytree(fcn6_checkpoint, tmp_path / "truncated"))
+    weights = truncated / WEIGHTS_FILE
+    weights.write_bytes(weights.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match=str(weights)):
+        load_segmenter(truncated)
+
+    wider = Path(shutil.copytree(fcn6_checkpoint, tmp_path / "wider"))
+    meta = json.loads((wider / META_FILE).read_text())
+    meta["build_options"]["width"] = 0.125
+    (wider / META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match=f"{wider}.*does not match model"):
+        load_segmenter(wider)
+
+    meta["architecture"] = "unet"
+    (wider / META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match=f"{wider}.*unknown model 'unet'"):
+        load_segmenter(wider)
+
+    (truncated / META_FILE).unlink()
+    with pytest.raises(CheckpointError, match=str(truncated / META_FILE)):
+        load_segmenter(truncated)
+    with pytest.raises(CheckpointError, match=str(tmp_path / "absent")):
+        load_segmenter(tmp_path / "absent")
+
+
+def test_missing_default_model_names_its_folder() -> None:
+    if default_checkpoint_dir().is_dir():
+        pytest.skip("a default model is shipped")
+    with pytest.raises(CheckpointError, match=str(default_checkpoint_dir())):
+        load_segmenter(DEFAULT_CHECKPOINT)

@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/offroad-sim drive --scenario trail_easy --seed 0 --out out/demo
+	$(VENV)/bin/offroad-sim drive --scenario trail_easy --seed 0 --perception default --out out/demo
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -12,6 +12,15 @@ from typing import Any
 import numpy as np
 
 
+def temp_sibling(path: str | Path) -> Path:
+    """Creates an empty temporary file next to ``path`` (mode 0666 minus the umask) and returns it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_path = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
+    os.close(os.open(tmp_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+    return tmp_path
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Calls ``write(tmp_path)`` and renames the result to ``path``; no partial file on failure.
 
@@ -19,11 +28,11 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     folder, so the rename is atomic.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_path = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
-    os.close(os.open(tmp_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+    tmp_path = temp_sibling(path)
     try:
         write(tmp_path)
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)

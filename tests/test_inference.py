@@ -15,7 +15,6 @@ from offroad_sim.perception.checkpoint import META_FILE, WEIGHTS_FILE, Checkpoin
 from offroad_sim.perception.evaluate import METRICS_FILE, evaluate_segmenter
 from offroad_sim.perception.inference import (
     DEFAULT_CHECKPOINT,
-    default_checkpoint_dir,
     load_segmenter,
     ycor_ids,
 )
@@ -180,8 +179,18 @@ def test_corrupt_or_mismatched_checkpoints_name_the_path(fcn6_checkpoint: Path, 
         load_segmenter(tmp_path / "absent")
 
 
-def test_missing_default_model_names_its_folder() -> None:
-    if default_checkpoint_dir().is_dir():
-        pytest.skip("a default model is shipped")
-    with pytest.raises(CheckpointError, match=str(default_checkpoint_dir())):
+def test_missing_default_model_names_its_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import offroad_sim.perception.inference as inference
+
+    missing = tmp_path / "policies" / "default"
+    monkeypatch.setattr(inference, "default_checkpoint_dir", lambda: missing)
+    with pytest.raises(CheckpointError, match=str(missing)):
         load_segmenter(DEFAULT_CHECKPOINT)
+
+
+def test_the_shipped_default_model_loads_and_segments() -> None:
+    seg = load_segmenter(DEFAULT_CHECKPOINT, threads=1)
+    out = seg.predict(np.zeros((128, 128, 3), np.uint8))
+    assert out.labels.shape == (128, 128) and out.labels.max() < 8
+    assert out.probabilities.shape[:2] == (128, 128)
+    assert np.allclose(out.probabilities.sum(axis=-1), 1.0, atol=1e-4)

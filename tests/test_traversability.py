@@ -226,9 +226,13 @@ def test_obstacle_beyond_the_corridor_fires_only_at_high_speed():
 def test_hazard_rejects_isolated_and_low_confidence_pixels():
     labels, depth, _ = scene_with_box((4.5, 5.5), (-0.3, 0.3))
     confidence = np.where(labels == OBSTACLE, 0.2, 1.0)
-    config = TraversabilityConfig(hazard_min_confidence=0.5)
-    assert near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence).detected
-    assert not near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence, config=config).detected
+    ungated = TraversabilityConfig(hazard_min_confidence=0.0)
+    assert near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence, config=ungated).detected
+    assert not near_field_hazard(
+        labels, CAMERA, depth=depth, confidence=confidence
+    ).detected  # default gate 0.9
+    sure = np.where(labels == OBSTACLE, 0.95, 1.0)
+    assert near_field_hazard(labels, CAMERA, depth=depth, confidence=sure).detected
 
     single = np.where(labels == OBSTACLE, SMOOTH_TRAIL, labels).astype(np.uint8)
     rows, cols = np.nonzero(labels == OBSTACLE)

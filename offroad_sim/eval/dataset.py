@@ -77,7 +77,7 @@ class Appearance:
             palette_jitter=float(rng.uniform(0.0, 0.18)),
             camera_height_m=float(np.clip(base_height_m + rng.normal(0, 0.12), 0.9, 2.5)),
             camera_pitch_deg=float(np.clip(base_pitch_deg + rng.normal(0, 3.0), 0.0, 30.0)),
-            haze_visibility_m=float(rng.choice([math.inf, rng.uniform(60, 250)])),
+            haze_visibility_m=float(rng.choice([math.inf, rng.uniform(300, 1200)])),
             exposure=float(rng.uniform(0.8, 1.2)),
             gamma=float(rng.uniform(0.85, 1.15)),
             noise_sigma=float(rng.uniform(0.0, 0.025)),

@@ -32,7 +32,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from offroad_sim.errors import InputError
+from offroad_sim.io import temp_sibling
 
 FORMAT_VERSION = 1
 WEIGHTS_FILE = "model.safetensors"
@@ -151,9 +151,7 @@ def _sha256(path: Path) -> str:
 
 
 def _temp_path(folder: Path, name: str) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    return Path(tmp)
+    return temp_sibling(folder / name)
 
 
 def _fsync(path: Path) -> None:

@@ -16,8 +16,6 @@ calibration functions take (N, C) rows or (N, C, H, W) batches (class axis 1). B
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from offroad_sim.classes import TRAIL_CLASSES
+from offroad_sim.io import atomic_write
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -459,19 +458,7 @@ def apply_temperature(logits: np.ndarray, temperature: float, axis: int = 1) -> 
 
 def _save_png(fig: Figure, path: str | Path) -> Path:
     """Writes ``fig`` to ``path`` as PNG via a temporary file in the same folder and os.replace."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=120, bbox_inches="tight")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=120, bbox_inches="tight"))
 
 
 def _figure(width: float, height: float) -> Figure:

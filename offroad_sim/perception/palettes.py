@@ -16,9 +16,7 @@ Two decoders turn an RGB label image into class ids:
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +37,7 @@ from offroad_sim.classes import (
     SMOOTH_TRAIL,
 )
 from offroad_sim.errors import InputError
+from offroad_sim.io import atomic_write
 
 IGNORE_INDEX = 255
 
@@ -408,17 +407,7 @@ def colorize(
 
 def _write_atomic(path: Path, data: bytes) -> None:
     """Writes ``data`` to a temporary file next to ``path``, then renames it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda p: p.write_bytes(data))
 
 
 def write_label_png(

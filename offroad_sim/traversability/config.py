@@ -32,7 +32,7 @@ class TraversabilityConfig:
         min_hazard_hits: fewest non-traversable pixels, summed over a cell's neighbourhood inside the
             stopping corridor, for the cell to count as a hazard (rejects single noisy pixels).
         hazard_cluster_cells: radius of that neighbourhood in cells (1 = 3 x 3 cells).
-        hazard_min_confidence: non-traversable pixels with confidence below this are not counted as
+        hazard_min_confidence: non-traversable pixels with max-softmax confidence below this are not counted as
             hazard hits (only when a confidence map is given).
         corridor: the stopping corridor tested for hazards.
     """
@@ -51,7 +51,7 @@ class TraversabilityConfig:
     hazard_margin_m: float = 0.3
     min_hazard_hits: int = 4
     hazard_cluster_cells: int = 1
-    hazard_min_confidence: float = 0.0
+    hazard_min_confidence: float = 0.9
     corridor: StoppingCorridor = CORRIDOR
 
     def __post_init__(self) -> None:

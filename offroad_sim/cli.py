@@ -118,6 +118,14 @@ def _cmd_eval_seg(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_seg(args: argparse.Namespace) -> int:
+    from offroad_sim.perception.checkpoint import export_half
+
+    out = export_half(args.checkpoint, args.out)
+    print(f"wrote {out} with float16 weights")
+    return 0
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from offroad_sim.perception import studies
 
@@ -265,6 +273,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test")
     p.add_argument("--threads", type=_positive_int, default=None)
     p.set_defaults(func=_cmd_eval_seg, extra_input_errors=(ValueError, FileNotFoundError))
+
+    p = sub.add_parser(
+        "export-seg", help="copy a checkpoint with float16 weights (how policies/default was made)"
+    )
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_export_seg)
 
     p = sub.add_parser("study", help="reproduce the papers' studies on simulator data")
     p.add_argument("which", choices=("augmentation", "attention"))

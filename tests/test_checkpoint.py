@@ -144,3 +144,18 @@ def test_mismatched_architecture_lists_keys(tmp_path):
     assert "2 missing key(s): extra.weight, extra.bias" in message
     assert "7 unexpected key(s): bn." in message and "(+2 more)" in message
     assert "conv.weight" not in message
+
+
+def test_export_half_halves_the_weights_and_still_loads(tmp_path):
+    from offroad_sim.perception.checkpoint import export_half, load_checkpoint, save_checkpoint
+
+    model = torch.nn.Sequential(torch.nn.Conv2d(3, 8, 3), torch.nn.BatchNorm2d(8))
+    src = save_checkpoint(tmp_path / "src", model, _meta())
+    dst = export_half(src, tmp_path / "half")
+    state, meta = load_checkpoint(dst)
+    assert state["0.weight"].dtype == torch.float16 and state["1.num_batches_tracked"].dtype == torch.int64
+    assert meta["training"]["exported_weights_dtype"] == "float16"
+    fresh = torch.nn.Sequential(torch.nn.Conv2d(3, 8, 3), torch.nn.BatchNorm2d(8))
+    fresh.load_state_dict(state)
+    assert fresh[0].weight.dtype == torch.float32
+    assert torch.allclose(fresh[0].weight, model[0].weight, atol=1e-3)

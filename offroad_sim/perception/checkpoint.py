@@ -295,3 +295,30 @@ def check_state_dict(
     raise CheckpointError(
         f"{path}: checkpoint does not match model {type(model).__name__}: " + "; ".join(parts)
     )
+
+
+class _StateDictOnly(torch.nn.Module):
+    """Lets ``save_checkpoint`` write a state dict that belongs to no live module."""
+
+    def __init__(self, state: dict[str, torch.Tensor]) -> None:
+        super().__init__()
+        self._state = state
+
+    def state_dict(self, *args: object, **kwargs: object) -> dict[str, torch.Tensor]:  # type: ignore[override]
+        return self._state
+
+
+def export_half(source: str | Path, destination: str | Path) -> Path:
+    """Copies a checkpoint with its floating-point weights stored as float16 (half the size).
+
+    Loading casts them back into the float32 model; ``training.exported_weights_dtype`` records it.
+    """
+    state, meta = load_checkpoint(source)
+    half = {k: (v.half() if v.is_floating_point() else v) for k, v in state.items()}
+    meta = {k: v for k, v in meta.items() if k not in WRITTEN_KEYS}
+    meta["training"] = {
+        **meta.get("training", {}),
+        "exported_weights_dtype": "float16",
+        "exported_from": str(source),
+    }
+    return save_checkpoint(destination, _StateDictOnly(half), meta)

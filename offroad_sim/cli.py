@@ -90,12 +90,23 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_train_seg(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from offroad_sim.perception.train import TrainConfig, train_segmenter
+    from offroad_sim.perception.train import DEFAULT_CLASS_WEIGHTS, TrainConfig, train_segmenter
 
+    weights = dict(DEFAULT_CLASS_WEIGHTS)
+    for item in args.class_weight:
+        name, sep, value = item.partition("=")
+        try:
+            weights[name] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise InputError(f"--class-weight: expected NAME=WEIGHT (e.g. puddle=2.0), got {item!r}")
     cfg = TrainConfig(
         model=args.model, data=Path(args.data), out=Path(args.out), epochs=args.epochs, augment=args.augment,
         resume=args.resume, width=args.width, batch_size=args.batch_size, lr=args.lr, size=args.size,
-        class_set=args.class_set, seed=args.seed, threads=args.threads,
+        class_set=args.class_set, seed=args.seed, threads=args.threads, weight_decay=args.weight_decay,
+        lr_schedule=args.lr_schedule, init=None if args.init is None else Path(args.init),
+        class_weights=tuple(weights.items()),
     )  # fmt: skip
     res = train_segmenter(cfg)
     print(
@@ -256,6 +267,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=float, default=None, help="channel width multiplier")
     p.add_argument("--batch-size", type=_positive_int, default=16)
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
+    p.add_argument("--weight-decay", type=float, default=1e-4)
+    p.add_argument(
+        "--class-weight",
+        action="append",
+        default=[],
+        metavar="NAME=W",
+        help="loss weight of a class (repeatable); unlisted: the FCN paper's weights, else 1.0",
+    )
+    p.add_argument("--init", default=None, help="checkpoint folder to start from (fine-tuning)")
     p.add_argument("--size", type=_positive_int, default=None, help="training sample side [px]")
     p.add_argument("--class-set", default="ycor8", choices=("ycor8", "fcn6"))
     p.add_argument("--seed", type=_seed, default=0)

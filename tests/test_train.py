@@ -159,6 +159,21 @@ def test_augmented_dataset_is_deterministic_and_converts_classes(data: Path) -> 
     assert (ds.sample(0)[1][2:] == 5).sum() == vegetation[2:32, :32].sum()
 
 
+def test_whole_frame_mirror_hsv_preset_keeps_frames_and_aligns_labels(data: Path) -> None:
+    split = load_split(data, "train")
+    ds = SegmentationDataset(split, augment="mirror_hsv", seed=0)
+    assert ds.samples_per_image == 4 and len(ds) == 4 * len(split)
+    assert ds.geometry.sample_size == ds.geometry.input_size == split.frame_size  # no crop, no resize
+    (rgb, labels), (m_rgb, m_labels), (h_rgb, h_labels), (mh_rgb, mh_labels) = (
+        ds.sample(k) for k in range(4)
+    )
+    assert np.array_equal(rgb, split.images[0]) and np.array_equal(labels, split.labels[0])
+    assert np.array_equal(m_rgb, rgb[:, ::-1]) and np.array_equal(m_labels, labels[:, ::-1])
+    assert np.array_equal(h_labels, labels) and not np.array_equal(h_rgb, rgb)  # photometric only
+    assert np.array_equal(mh_labels, labels[:, ::-1]) and not np.array_equal(mh_rgb, m_rgb)
+    assert np.array_equal(SegmentationDataset(split, augment="mirror_hsv", seed=0).sample(2)[0], h_rgb)
+
+
 def test_config_rejects_bad_fields(data: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="class_weights"):
         TrainConfig(
@@ -237,6 +252,47 @@ def test_loss_decreases_on_a_fixed_tiny_set(data: Path, tmp_path: Path) -> None:
     losses = [h["train_loss"] for h in result.history]
     assert losses[-1] < 0.8 * losses[0] and max(losses[1:]) < losses[0], losses
     assert 0.0 <= result.val_metrics["miou"] <= 1.0
+
+
+def test_cosine_schedule_runs_from_lr_to_one_percent(data: Path, tmp_path: Path) -> None:
+    cfg = TrainConfig(model="psp_fcn", data=data, out=tmp_path, epochs=5, lr=1e-3, lr_schedule="cosine")
+    rates = [cfg.epoch_lr(e) for e in range(1, 6)]
+    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(1e-5)
+    assert all(a > b for a, b in zip(rates, rates[1:], strict=False))
+    assert rates[2] == pytest.approx(0.5 * (1e-3 + 1e-5))  # half way: the mean of both ends
+    assert TrainConfig(model="psp_fcn", data=data, out=tmp_path, epochs=5).epoch_lr(5) == 1e-3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(model="psp_fcn", data=data, out=tmp_path, lr_schedule="step")
+
+
+def test_init_fine_tunes_from_a_checkpoint_and_refuses_a_mismatch(data: Path, tmp_path: Path) -> None:
+    base = dict(TINY, data=data, batch_size=2, steps_per_epoch=2)
+    first = train_segmenter(TrainConfig(**base, out=tmp_path / "first", epochs=2, lr_schedule="cosine"))
+    assert [h["lr"] for h in first.history] == pytest.approx([1e-3, 1e-5])
+    start, start_meta = load_checkpoint(first.out)
+
+    # One step at a tiny rate: the weights stay next to the initial ones, far from a fresh model's.
+    other = write_dataset(tmp_path / "other", seed=1)  # other frames, other channel statistics
+    tuned = train_segmenter(
+        TrainConfig(**{**base, "data": other}, out=tmp_path / "tuned", epochs=1, lr=1e-7, init=first.out)
+    )
+    weights, meta = load_checkpoint(tuned.out)
+    fresh = train_segmenter(TrainConfig(**base, out=tmp_path / "fresh", epochs=1, lr=1e-7))
+    fresh_weights, _ = load_checkpoint(fresh.out)
+    key = next(k for k in weights if weights[k].dtype.is_floating_point and weights[k].numel() > 100)
+    assert torch.allclose(weights[key], start[key], atol=1e-4)
+    assert not torch.allclose(fresh_weights[key], start[key], atol=1e-4)
+    # The inputs the weights were trained on, not the new data's statistics:
+    assert meta["normalization"] == start_meta["normalization"]
+    assert meta["normalization"] != Normalization.of_images(load_split(other, "train").images).to_meta()
+    assert meta["training"]["init"] == str(first.out)
+
+    with pytest.raises(ValueError, match="init: .*build_options"):
+        train_segmenter(
+            TrainConfig(**{**base, "width": 0.125}, out=tmp_path / "wide", epochs=1, init=first.out)
+        )
+    with pytest.raises(FileNotFoundError, match="checkpoint file missing"):
+        train_segmenter(TrainConfig(**base, out=tmp_path / "none", epochs=1, init=tmp_path / "missing"))
 
 
 # --------------------------------------------------------------------------------------------------

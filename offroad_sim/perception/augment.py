@@ -225,6 +225,11 @@ PRESETS: dict[str, Preset] = {
         hsv=True,
         noise_sigmas=(0.01, 0.1),
     ),
+    # Not a Table 1 column either: whole frames (no crop, so the model keeps the full view's context)
+    # with the mirrored, HSV-changed and mirrored + HSV-changed variants (4 samples per frame).
+    "mirror_hsv": Preset(
+        "mirror_hsv", "Mirroring + HSV (whole frames)", crop=False, mirror=True, hsv=True, noise_sigmas=()
+    ),
 }
 
 # The paper's five combinations, Table 1 columns 1-5 (6, 24, 30, 30 and 36 samples per image).
@@ -303,8 +308,8 @@ def augment(
     """Expands one sample into all samples of a preset (``preset.samples_per_image`` of them).
 
     Variants are generated in :attr:`Preset.variants` order from the full image (the photometric ones
-    from the un-mirrored original, except ``mirror_hsv``), then each is cut into the six squares and
-    resized to ``size`` x ``size``. Random draws (one HSV draw per HSV variant, one noise field per
+    from the un-mirrored original, except ``mirror_hsv``), then, for the cropping presets, each is cut
+    into the six squares and resized to ``size`` x ``size``. Random draws (one HSV draw per HSV variant, one noise field per
     noise variant) come from ``rng`` in that order, so a seeded generator gives identical output.
 
     Args:

@@ -203,7 +203,8 @@ def sample_geometry(frame_size: tuple[int, int], augment: str, size: int | None)
 
     Args:
         frame_size: (height, width) of the data frames (px).
-        augment: a preset of :data:`offroad_sim.perception.augment.PRESETS` (``none``: whole frames).
+        augment: a preset of :data:`offroad_sim.perception.augment.PRESETS` (``none`` and ``mirror_hsv``:
+            whole frames).
         size: cropping presets: side of the square crops after resizing (default: their native side,
             no resizing); ``none``: height the frames are resized to, keeping the aspect ratio (default:
             native).
@@ -260,12 +261,16 @@ class SegmentationDataset(Dataset):
         self.augment = augment
         self.geometry = sample_geometry(split.frame_size, augment, size)
         labels = convert_labels(split.labels, self.class_set)
-        self._crop = get_preset(augment).crop
-        if self._crop:
-            self._augmenter = Augmenter(augment, seed=seed, size=self.geometry.sample_size[0])
+        preset = get_preset(augment)
+        self._augmenter = (
+            Augmenter(augment, seed=seed, size=self.geometry.sample_size[0])
+            if preset.samples_per_image > 1
+            else None
+        )
+        if preset.crop:
             self._images, self._labels = split.images, labels
         else:
-            # Whole frames: the "none" preset leaves them as they are, so only the resize applies.
+            # Whole frames: resized first; the variants (if any) are made from the resized frame.
             target = self.geometry.sample_size
             self._images = np.stack([resize_image(im, target) for im in split.images])
             self._labels = np.stack([resize_labels(lab, target) for lab in labels])
@@ -283,7 +288,7 @@ class SegmentationDataset(Dataset):
         if not 0 <= index < len(self):
             raise IndexError(f"sample {index} out of range 0..{len(self) - 1}")
         frame, variant = divmod(index, self.samples_per_image)
-        if not self._crop:
+        if self._augmenter is None:
             return self._images[frame], self._labels[frame]
         out = self._augmenter.expand(self._images[frame], self._labels[frame], frame)[variant]
         return out.image, out.labels

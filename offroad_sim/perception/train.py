@@ -1,8 +1,10 @@
 """Training of a segmentation model on a YCOR-layout data folder (``offroad-sim train-seg``).
 
 Loss: weighted cross-entropy with the FCN paper's class weights by default (section 3.4: sky 1.0, rough
-trail 1.5, smooth trail 1.5, every other class 1.0), pixels labelled 255 ignored. Optimiser: AdamW at a
-constant learning rate (a constant rate makes ``--resume`` to more epochs continue the same run).
+trail 1.5, smooth trail 1.5, every other class 1.0), pixels labelled 255 ignored. Optimiser: AdamW, at a
+constant learning rate by default (then ``--resume`` to more epochs continues the same run) or on a
+per-epoch cosine schedule from ``lr`` down to ``lr / 100`` at the last epoch. ``init`` starts from the
+weights (and input normalisation) of an earlier checkpoint of the same architecture: fine-tuning.
 
 Every epoch writes, each file atomically, into the output folder:
 
@@ -43,7 +45,7 @@ from tqdm import tqdm
 
 from offroad_sim.io import atomic_write, save_figure, write_json
 from offroad_sim.perception.augment import get_preset
-from offroad_sim.perception.checkpoint import save_checkpoint
+from offroad_sim.perception.checkpoint import check_state_dict, load_checkpoint, save_checkpoint
 from offroad_sim.perception.inference import forward_frames
 from offroad_sim.perception.metrics import SegmentationMetrics, confusion_matrix
 from offroad_sim.perception.models import MODEL_NAMES, build, count_parameters
@@ -70,6 +72,8 @@ HISTORY_FILE = "history.json"
 HISTORY_PLOT = "history.png"
 TENSORBOARD_DIR = "tb"
 EVAL_BATCH = 16  # frames per forward pass in validation
+LR_SCHEDULES = ("constant", "cosine")
+COSINE_FINAL_FRACTION = 0.01  # cosine schedule: last epoch's rate as a fraction of ``lr``
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,10 @@ class TrainConfig:
         monitor_splits: further splits scored after every epoch (history only), e.g. ``("test",)``.
         threads: torch intra-op threads.
         progress: show tqdm progress bars.
+        lr_schedule: ``constant`` or ``cosine`` (per epoch, ``lr`` at epoch 1 down to ``lr / 100`` at
+            epoch ``epochs``; a resume that changes ``epochs`` changes the rest of the schedule).
+        init: checkpoint folder whose weights and normalisation the model starts from (same architecture,
+            build options and classes); None: random initialisation.
     """
 
     model: str
@@ -122,10 +130,18 @@ class TrainConfig:
     monitor_splits: tuple[str, ...] = ()
     threads: int = 2
     progress: bool = True
+    lr_schedule: str = "constant"
+    init: Path | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data", Path(self.data))
         object.__setattr__(self, "out", Path(self.out))
+        if self.init is not None:
+            object.__setattr__(self, "init", Path(self.init))
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"lr_schedule: unknown schedule {self.lr_schedule!r}; allowed: {', '.join(LR_SCHEDULES)}"
+            )
         if self.model not in MODEL_NAMES:
             raise ValueError(f"model: unknown model {self.model!r}; allowed: {', '.join(MODEL_NAMES)}")
         get_preset(self.augment)
@@ -161,6 +177,14 @@ class TrainConfig:
         if self.width is not None:
             options["width"] = self.width
         return options
+
+    def epoch_lr(self, epoch: int) -> float:
+        """Learning rate of 1-based ``epoch`` under ``lr_schedule``."""
+        if self.lr_schedule == "constant" or self.epochs == 1:
+            return self.lr
+        final = self.lr * COSINE_FINAL_FRACTION
+        progress = (epoch - 1) / (self.epochs - 1)
+        return final + 0.5 * (self.lr - final) * (1.0 + math.cos(math.pi * progress))
 
     def weights(self) -> dict[str, float]:
         """Loss weight per class name of the class set, in class order."""
@@ -199,6 +223,7 @@ _RESUME_FIXED = (
     "class_set",
     "seed",
     "class_weights",
+    "init",
 )
 
 
@@ -208,6 +233,7 @@ def _config_record(config: TrainConfig) -> dict[str, Any]:
     record["options"] = dict(config.options)
     record["class_weights"] = config.weights()
     record["monitor_splits"] = list(config.monitor_splits)
+    record["init"] = None if config.init is None else str(config.init)
     return record
 
 
@@ -279,15 +305,34 @@ def _plot_history(history: list[dict[str, float]], splits: tuple[str, ...], path
     save_figure(path, fig)
 
 
+def _load_init(config: TrainConfig) -> tuple[dict[str, torch.Tensor] | None, Normalization | None]:
+    """Weights and normalisation of ``config.init`` after checking it fits the configured model."""
+    if config.init is None:
+        return None, None
+    weights, meta = load_checkpoint(config.init)
+    expected = {
+        "architecture": config.model,
+        "build_options": config.build_options,
+        "classes": list(get_class_set(config.class_set).names),
+    }
+    for key, value in expected.items():
+        if meta[key] != value:
+            raise ValueError(
+                f"init: {config.init / 'model.json'} field {key!r} is {meta[key]!r}, this run needs {value!r}"
+            )
+    return weights, Normalization.from_meta(meta["normalization"])
+
+
 def _load_state(config: TrainConfig) -> dict[str, Any]:
     path = config.out / STATE_FILE
     if not path.is_file():
         raise ValueError(f"resume: no training state to resume from: {path} missing")
     state = torch.load(path, map_location="cpu", weights_only=True)
     current = _config_record(config)
-    changed = [k for k in _RESUME_FIXED if state["config"][k] != current[k]]
+    before = {k: state["config"].get(k) for k in _RESUME_FIXED}  # "init" is absent in older states
+    changed = [k for k in _RESUME_FIXED if before[k] != current[k]]
     if changed:
-        diffs = ", ".join(f"{k}: {state['config'][k]!r} -> {current[k]!r}" for k in changed)
+        diffs = ", ".join(f"{k}: {before[k]!r} -> {current[k]!r}" for k in changed)
         raise ValueError(f"resume: {path} was trained with different settings ({diffs})")
     return state
 
@@ -332,8 +377,14 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
     class_set = get_class_set(config.class_set)
     num_classes = class_set.num_classes
     train_split = load_split(config.data, "train")
+    init_weights, init_normalization = _load_init(config)
     dataset = SegmentationDataset(
-        train_split, class_set=class_set, augment=config.augment, size=config.size, seed=config.seed
+        train_split,
+        class_set=class_set,
+        augment=config.augment,
+        size=config.size,
+        seed=config.seed,
+        normalization=init_normalization,
     )
     normalization, input_size = dataset.normalization, dataset.geometry.input_size
     eval_splits = (config.val_split, *config.monitor_splits)
@@ -341,6 +392,9 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
 
     torch.manual_seed(config.seed)
     model = build(config.model, num_classes, **config.build_options)
+    if init_weights is not None:
+        check_state_dict(model, init_weights, config.init)
+        model.load_state_dict({k: v.float() for k, v in init_weights.items()})
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     loss_fn = _WeightedLoss(torch.tensor(list(config.weights().values()), dtype=torch.float32))
     history: list[dict[str, float]] = []
@@ -365,13 +419,21 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
     try:
         for epoch in range(start_epoch + 1, config.epochs + 1):
             t_epoch = time.perf_counter()
+            lr = config.epoch_lr(epoch)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
             # Epoch-specific order, independent of earlier epochs: a resumed run repeats the same order.
             generator = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
             sampler = RandomSampler(dataset, num_samples=samples, generator=generator)
             loader = DataLoader(dataset, batch_size=config.batch_size, sampler=sampler, num_workers=0)
             with tqdm(total=steps, desc=f"epoch {epoch}/{config.epochs}", disable=not config.progress) as bar:
                 train_loss, train_miou = _train_epoch(model, loader, optimizer, loss_fn, num_classes, bar)
-            record: dict[str, float] = {"epoch": epoch, "train_loss": train_loss, "train_miou": train_miou}
+            record: dict[str, float] = {
+                "epoch": epoch,
+                "lr": lr,
+                "train_loss": train_loss,
+                "train_miou": train_miou,
+            }
             for data in eval_sets:
                 loss_value, metrics = _score(model, data, loss_fn, normalization, input_size, num_classes)
                 record[f"{data.name}_loss"], record[f"{data.name}_miou"] = loss_value, metrics.miou

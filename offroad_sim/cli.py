@@ -106,7 +106,7 @@ def _cmd_train_seg(args: argparse.Namespace) -> int:
         resume=args.resume, width=args.width, batch_size=args.batch_size, lr=args.lr, size=args.size,
         class_set=args.class_set, seed=args.seed, threads=args.threads, weight_decay=args.weight_decay,
         lr_schedule=args.lr_schedule, init=None if args.init is None else Path(args.init),
-        class_weights=tuple(weights.items()),
+        class_weights=tuple(weights.items()), steps_per_epoch=args.steps_per_epoch,
     )  # fmt: skip
     res = train_segmenter(cfg)
     print(
@@ -277,6 +277,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="loss weight of a class (repeatable); unlisted: the FCN paper's weights, else 1.0",
     )
     p.add_argument("--init", default=None, help="checkpoint folder to start from (fine-tuning)")
+    p.add_argument(
+        "--steps-per-epoch", type=_positive_int, default=None, help="default: one pass over the samples"
+    )
     p.add_argument("--size", type=_positive_int, default=None, help="training sample side [px]")
     p.add_argument("--class-set", default="ycor8", choices=("ycor8", "fcn6"))
     p.add_argument("--seed", type=_seed, default=0)

@@ -125,6 +125,23 @@ def test_train_seg_then_eval_seg_through_the_cli(tmp_path):
     ):
         assert key in metrics
     assert main(["train-seg", "--model", "nope", "--data", str(data), "--out", str(tmp_path / "x")]) == 2
+
+    # Fine-tuning with the schedule, class weights and a step budget reaches the checkpoint's metadata.
+    tuned = tmp_path / "tuned"
+    extra = ["--init", str(run), "--lr-schedule", "cosine", "--class-weight", "puddle=2.5"]
+    extra += ["--steps-per-epoch", "2", "--epochs", "2", "--batch-size", "2", "--threads", "1"]
+    assert main([*args[:-2], *extra, "--out", str(tuned)]) == 0
+    training = json.loads((tuned / "model.json").read_text())["training"]
+    assert training["init"] == str(run) and training["lr_schedule"] == "cosine"
+    assert training["class_weights"]["puddle"] == 2.5 and training["class_weights"]["rough_trail"] == 1.5
+    assert training["steps_per_epoch"] == 2
+    for bad in (
+        ["--class-weight", "puddle"],
+        ["--class-weight", "mud=2"],
+        ["--init", str(tmp_path / "none")],
+    ):
+        assert main([*args, *bad, "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad" / "model.json").exists()
     assert (
         main(["eval-seg", "--checkpoint", str(tmp_path / "missing"), "--data", str(data), "--out", str(out)])
         == 2

@@ -107,6 +107,7 @@ def _cmd_train_seg(args: argparse.Namespace) -> int:
         class_set=args.class_set, seed=args.seed, threads=args.threads, weight_decay=args.weight_decay,
         lr_schedule=args.lr_schedule, init=None if args.init is None else Path(args.init),
         class_weights=tuple(weights.items()), steps_per_epoch=args.steps_per_epoch,
+        options={} if args.fine_channels is None else {"fine_channels": args.fine_channels},
     )  # fmt: skip
     res = train_segmenter(cfg)
     print(
@@ -277,6 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="loss weight of a class (repeatable); unlisted: the FCN paper's weights, else 1.0",
     )
     p.add_argument("--init", default=None, help="checkpoint folder to start from (fine-tuning)")
+    p.add_argument(
+        "--fine-channels",
+        type=_positive_int,
+        default=None,
+        help="deeplabv3plus_resnet18: channels of the stride-2 border refinement (default: none)",
+    )
     p.add_argument(
         "--steps-per-epoch", type=_positive_int, default=None, help="default: one pass over the samples"
     )

@@ -137,6 +137,25 @@ def test_deeplab_options() -> None:
     assert model.classifier.in_channels == 32
 
 
+@pytest.mark.parametrize("size", [(64, 64), (96, 128), (130, 70)])
+def test_deeplab_fine_refinement_starts_as_the_plain_model_and_learns(size: tuple[int, int]) -> None:
+    torch.manual_seed(0)
+    plain = build("deeplabv3plus_resnet18", NUM_CLASSES, width=0.125).eval()
+    fine = build("deeplabv3plus_resnet18", NUM_CLASSES, width=0.125, fine_channels=8).eval()
+    missing, unexpected = fine.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("fine_") for k in missing)
+    x = torch.randn(2, 3, *size)
+    with torch.no_grad():
+        torch.testing.assert_close(fine(x), plain(x))  # zero-initialised correction
+    # The correction is trainable: one step moves the output away from the plain model's.
+    fine.train()
+    loss = F.cross_entropy(fine(x), torch.randint(0, NUM_CLASSES, (2, *size)))
+    loss.backward()
+    assert fine.fine_refine[-1].weight.grad.abs().sum() > 0
+    extra = count_parameters(fine) - count_parameters(plain)
+    assert 0 < extra < 0.05 * count_parameters(plain)
+
+
 def test_width_scales_parameters() -> None:
     for name in ("baseline_fcn", "psp_fcn", "deeplabv3plus_resnet18"):
         small = count_parameters(build(name, NUM_CLASSES, width=0.125))
@@ -188,6 +207,7 @@ def test_unknown_option() -> None:
         ("psp_fcn", {"width": -1.0}),
         ("deeplabv3plus_resnet18", {"output_stride": 32}),
         ("deeplabv3plus_resnet18", {"aspp_channels": 0}),
+        ("deeplabv3plus_resnet18", {"fine_channels": -1}),
     ],
 )
 def test_bad_option_values(name: str, options: dict[str, float]) -> None:

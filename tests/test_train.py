@@ -21,7 +21,7 @@ from offroad_sim.classes import (
     SMOOTH_TRAIL,
 )
 from offroad_sim.io import write_json, write_png
-from offroad_sim.perception.checkpoint import load_checkpoint
+from offroad_sim.perception.checkpoint import CheckpointError, load_checkpoint
 from offroad_sim.perception.palettes import IGNORE_INDEX, load_palette, write_label_png
 from offroad_sim.perception.studies import study_attention, study_augmentation
 from offroad_sim.perception.torch_data import (
@@ -287,12 +287,30 @@ def test_init_fine_tunes_from_a_checkpoint_and_refuses_a_mismatch(data: Path, tm
     assert meta["normalization"] != Normalization.of_images(load_split(other, "train").images).to_meta()
     assert meta["training"]["init"] == str(first.out)
 
-    with pytest.raises(ValueError, match="init: .*build_options"):
+    with pytest.raises(CheckpointError, match="shape mismatch"):
         train_segmenter(
             TrainConfig(**{**base, "width": 0.125}, out=tmp_path / "wide", epochs=1, init=first.out)
         )
+    with pytest.raises(ValueError, match="init: .*'architecture' is 'psp_fcn'"):
+        train_segmenter(
+            TrainConfig(**{**base, "model": "baseline_fcn"}, out=tmp_path / "fcn", epochs=1, init=first.out)
+        )
     with pytest.raises(FileNotFoundError, match="checkpoint file missing"):
         train_segmenter(TrainConfig(**base, out=tmp_path / "none", epochs=1, init=tmp_path / "missing"))
+
+
+def test_init_grows_a_plain_deeplab_into_one_with_the_fine_refinement(data: Path, tmp_path: Path) -> None:
+    base = dict(TINY, model="deeplabv3plus_resnet18", data=data, batch_size=2, steps_per_epoch=2)
+    plain = train_segmenter(TrainConfig(**base, out=tmp_path / "plain", epochs=1))
+    grown = train_segmenter(
+        TrainConfig(
+            **base, out=tmp_path / "grown", epochs=1, lr=1e-9, init=plain.out, options={"fine_channels": 4}
+        )
+    )
+    training = load_checkpoint(grown.out)[1]["training"]
+    assert training["init_new_layers"] and all(k.startswith("fine_") for k in training["init_new_layers"])
+    # The refinement starts as "no correction": at a negligible rate it scores as the plain model did.
+    assert grown.val_metrics["miou"] == pytest.approx(plain.val_metrics["miou"], abs=1e-3)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -106,8 +106,9 @@ class TrainConfig:
         progress: show tqdm progress bars.
         lr_schedule: ``constant`` or ``cosine`` (per epoch, ``lr`` at epoch 1 down to ``lr / 100`` at
             epoch ``epochs``; a resume that changes ``epochs`` changes the rest of the schedule).
-        init: checkpoint folder whose weights and normalisation the model starts from (same architecture,
-            build options and classes); None: random initialisation.
+        init: checkpoint folder whose weights and normalisation the model starts from (same architecture
+            and classes; every one of its tensors must fit the model, which may have more layers, e.g. a
+            refinement the checkpoint lacks); None: random initialisation.
     """
 
     model: str
@@ -310,17 +311,28 @@ def _load_init(config: TrainConfig) -> tuple[dict[str, torch.Tensor] | None, Nor
     if config.init is None:
         return None, None
     weights, meta = load_checkpoint(config.init)
-    expected = {
-        "architecture": config.model,
-        "build_options": config.build_options,
-        "classes": list(get_class_set(config.class_set).names),
-    }
+    expected = {"architecture": config.model, "classes": list(get_class_set(config.class_set).names)}
     for key, value in expected.items():
         if meta[key] != value:
             raise ValueError(
                 f"init: {config.init / 'model.json'} field {key!r} is {meta[key]!r}, this run needs {value!r}"
             )
     return weights, Normalization.from_meta(meta["normalization"])
+
+
+def _apply_init(model: nn.Module, weights: dict[str, torch.Tensor] | None, source: Path | None) -> list[str]:
+    """Loads ``weights`` into ``model``; returns the model's keys they lack (layers that start fresh).
+
+    Every tensor of ``weights`` must fit a tensor of the model (same name, same shape); the model may
+    have more, e.g. the stride-2 refinement a checkpoint without it fine-tunes into.
+    """
+    if weights is None:
+        return []
+    expected = model.state_dict()
+    new_layers = [k for k in expected if k not in weights]
+    check_state_dict(model, {**{k: expected[k] for k in new_layers}, **weights}, source)
+    model.load_state_dict({k: v.float() for k, v in weights.items()}, strict=False)
+    return new_layers
 
 
 def _load_state(config: TrainConfig) -> dict[str, Any]:
@@ -392,9 +404,7 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
 
     torch.manual_seed(config.seed)
     model = build(config.model, num_classes, **config.build_options)
-    if init_weights is not None:
-        check_state_dict(model, init_weights, config.init)
-        model.load_state_dict({k: v.float() for k, v in init_weights.items()})
+    init_new_layers = _apply_init(model, init_weights, config.init)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     loss_fn = _WeightedLoss(torch.tensor(list(config.weights().values()), dtype=torch.float32))
     history: list[dict[str, float]] = []
@@ -452,6 +462,7 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
                 "steps_per_epoch": steps,
                 "samples_per_epoch": samples,
                 "train_images": len(train_split),
+                "init_new_layers": init_new_layers,
                 "train_samples": len(dataset),
                 "samples_per_image": dataset.samples_per_image,
                 "sample_size": list(dataset.geometry.sample_size),

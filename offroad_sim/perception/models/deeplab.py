@@ -7,6 +7,13 @@
   at 8), an image-pooling branch, concatenation and a 1 x 1 projection with dropout 0.1.
 * Decoder: ``layer1`` (stride 4) projected to 48 channels, concatenated with the bilinearly upsampled ASPP
   output, two 3 x 3 convolutions, a 1 x 1 classifier and a bilinear upsample to the input size.
+* Optional fine refinement (``fine_channels > 0``, not in the paper): the stride-4 logits are upsampled
+  to stride 2, concatenated with the stem's stride-2 features projected to ``fine_channels``, passed
+  through two separable 3 x 3 convolutions and a 1 x 1 convolution whose output, upsampled to the
+  input size, is *added* to the upsampled logits. That last convolution starts at zero, so a model with the refinement computes
+  exactly what the same weights compute without it until training changes it, and a checkpoint
+  without it fine-tunes into one with it. It sharpens class borders, where most errors of small
+  and thin classes lie at 128 px, for about 3 % more multiply-adds.
 
 As in the DeepLabv3+ paper, the 3 x 3 convolutions of ASPP and decoder are depthwise separable (depthwise +
 BN + ReLU, pointwise + BN + ReLU): with 256 channels the whole model has about 12.3 M parameters, of which
@@ -105,8 +112,14 @@ class ResNet18Encoder(nn.Module):
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Return ``(layer1, layer4)`` features."""
-        low = self.layer1(self.stem(x))
-        return low, self.layer4(self.layer3(self.layer2(low)))
+        _, low, deep = self.features(x)
+        return low, deep
+
+    def features(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Return the stride-2 stem (before the max pool), ``layer1`` and ``layer4`` features."""
+        fine = self.stem[:3](x)
+        low = self.layer1(self.stem[3](fine))
+        return fine, low, self.layer4(self.layer3(self.layer2(low)))
 
 
 class ASPP(nn.Module):
@@ -138,10 +151,16 @@ class DeepLabV3Plus(nn.Module):
         width: channel multiplier for the encoder, the 48-channel low-level projection and (by default) ASPP.
         aspp_channels: channels of ASPP and the decoder; default ``round(256 * width)``.
         output_stride: 16 (ASPP rates 6/12/18) or 8 (rates 12/24/36).
+        fine_channels: channels of the stride-2 refinement (see the module docstring); 0: none.
     """
 
     def __init__(
-        self, num_classes: int, width: float = 1.0, aspp_channels: int | None = None, output_stride: int = 16
+        self,
+        num_classes: int,
+        width: float = 1.0,
+        aspp_channels: int | None = None,
+        output_stride: int = 16,
+        fine_channels: int = 0,
     ) -> None:
         super().__init__()
         check_positive_int("num_classes", num_classes)
@@ -160,12 +179,24 @@ class DeepLabV3Plus(nn.Module):
             separable_conv(channels + low, channels), separable_conv(channels, channels)
         )
         self.classifier = nn.Conv2d(channels, num_classes, 1)
+        if isinstance(fine_channels, bool) or not isinstance(fine_channels, int) or fine_channels < 0:
+            raise ValueError(f"fine_channels must be an integer >= 0, got {fine_channels!r}")
+        self.fine_channels = fine_channels
+        if fine_channels:
+            self.fine_project = conv_bn_relu(self.encoder.low_channels, fine_channels)
+            self.fine_refine = nn.Sequential(
+                separable_conv(num_classes + fine_channels, 2 * fine_channels),
+                separable_conv(2 * fine_channels, 2 * fine_channels),
+                nn.Conv2d(2 * fine_channels, num_classes, 1),
+            )
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
         nn.init.normal_(self.classifier.weight, std=0.01)
+        if fine_channels:
+            nn.init.zeros_(self.fine_refine[-1].weight)  # starts as "no correction"
         # Residual branches start as identities (zero-init of each block's last batch norm).
         for m in self.modules():
             if isinstance(m, BasicBlock):
@@ -173,8 +204,13 @@ class DeepLabV3Plus(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         """Return logits ``N x num_classes x H x W`` for an image batch ``N x 3 x H x W``."""
-        low, deep = self.encoder(x)
+        fine, low, deep = self.encoder.features(x)
         low = self.low_project(low)
         context = F.interpolate(self.aspp(deep), size=low.shape[-2:], mode="bilinear", align_corners=False)
         y = self.classifier(self.decoder(torch.cat([context, low], dim=1)))
-        return F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        out = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        if self.fine_channels:
+            y2 = F.interpolate(y, size=fine.shape[-2:], mode="bilinear", align_corners=False)
+            correction = self.fine_refine(torch.cat([y2, self.fine_project(fine)], dim=1))
+            out = out + F.interpolate(correction, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return out

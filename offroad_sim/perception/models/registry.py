@@ -42,9 +42,20 @@ def _psp_fcn(num_classes: int, *, width: float = 1.0) -> PSPFCN:
 
 
 def _deeplabv3plus_resnet18(
-    num_classes: int, *, width: float = 1.0, aspp_channels: int | None = None, output_stride: int = 16
+    num_classes: int,
+    *,
+    width: float = 1.0,
+    aspp_channels: int | None = None,
+    output_stride: int = 16,
+    fine_channels: int = 0,
 ) -> DeepLabV3Plus:
-    return DeepLabV3Plus(num_classes, width=width, aspp_channels=aspp_channels, output_stride=output_stride)
+    return DeepLabV3Plus(
+        num_classes,
+        width=width,
+        aspp_channels=aspp_channels,
+        output_stride=output_stride,
+        fine_channels=fine_channels,
+    )
 
 
 _BUILDERS: dict[str, Callable[..., nn.Module]] = {

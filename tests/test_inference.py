@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 import torch
 
-from offroad_sim.classes import CLASS_NAMES, CLASS_SETS, NON_TRAVERSABLE_LUT, PALETTE
+from offroad_sim.classes import (
+    CLASS_NAMES,
+    CLASS_SETS,
+    NON_TRAVERSABLE_LUT,
+    PALETTE,
+    ROUGH_TRAIL,
+    SKY,
+    SMOOTH_TRAIL,
+)
 from offroad_sim.perception.checkpoint import META_FILE, WEIGHTS_FILE, CheckpointError, save_checkpoint
 from offroad_sim.perception.evaluate import METRICS_FILE, evaluate_segmenter
 from offroad_sim.perception.inference import (
@@ -194,3 +202,26 @@ def test_the_shipped_default_model_loads_and_segments() -> None:
     assert out.labels.shape == (128, 128) and out.labels.max() < 8
     assert out.probabilities.shape[:2] == (128, 128)
     assert np.allclose(out.probabilities.sum(axis=-1), 1.0, atol=1e-4)
+
+
+def test_the_shipped_default_model_segments_a_rendered_frame_of_an_unseen_world() -> None:
+    """On the first 128 px frame of trail_easy seed 3 (no closed-loop or data-set seed), against exact labels."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.perception.metrics import confusion_matrix
+
+    env = gym.make(ENV_ID, scenario="trail_easy", obs_type="rgb", chase_width=64, chase_height=48)
+    try:
+        rgb, _ = env.reset(seed=3)
+        labels = env.unwrapped.frame.labels
+    finally:
+        env.close()
+    assert rgb.shape == (128, 128, 3)
+    pred = load_segmenter(DEFAULT_CHECKPOINT, threads=1).predict(rgb).labels
+    cm = confusion_matrix(labels, pred, 8, 255)
+    trail = np.isin(labels, (ROUGH_TRAIL, SMOOTH_TRAIL))
+    assert trail.mean() > 0.1  # the spawn view looks down the trail
+    assert np.isin(pred[trail], (ROUGH_TRAIL, SMOOTH_TRAIL)).mean() > 0.95
+    assert (pred[labels == SKY] == SKY).mean() > 0.95
+    assert np.trace(cm) / cm.sum() > 0.9  # pixel accuracy

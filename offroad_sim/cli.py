@@ -42,6 +42,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         camera_px=args.camera_px,
         video=not args.no_video,
         max_steps=args.max_steps,
+        hazard_min_confidence=args.hazard_min_confidence,
     )
     outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
     print(
@@ -56,7 +57,13 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from offroad_sim.eval.campaign import run_campaign
 
-    result = run_campaign(args.scenario, _seed_range(args.seeds), perception=args.perception, out=args.out)
+    result = run_campaign(
+        args.scenario,
+        _seed_range(args.seeds),
+        perception=args.perception,
+        out=args.out,
+        hazard_min_confidence=args.hazard_min_confidence,
+    )
     print(json.dumps(result["summary"], indent=2))
     return 0
 
@@ -224,6 +231,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
+        "--hazard-min-confidence",
+        type=float,
+        default=None,
+        metavar="0..1",
+        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
+    )
+    p.add_argument(
         "--camera-px",
         type=int,
         default=128,
@@ -240,6 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
     p.add_argument("--perception", default="oracle")
     p.add_argument("--out", default=None, help="JSON output path")
+    p.add_argument(
+        "--hazard-min-confidence",
+        type=float,
+        default=None,
+        metavar="0..1",
+        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
+    )
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")

@@ -92,6 +92,17 @@ def test_drive_writes_score_trajectory_and_video(tmp_path):
     assert len(video) == 1 and video[0].stat().st_size > 0
 
 
+def test_the_hazard_confidence_gate_reaches_the_pilot_and_is_checked(tmp_path, capsys):
+    out = tmp_path / "g"
+    args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
+    assert main([*args, "--out", str(out), "--hazard-min-confidence", "0"]) == 0
+    assert json.loads((out / "score.json").read_text())["hazard_min_confidence"] == 0.0
+    capsys.readouterr()
+    assert main(["evaluate", "--seeds", "0:1", "--hazard-min-confidence", "1.5"]) == 2
+    err = capsys.readouterr().err
+    assert "--hazard-min-confidence" in err and "[0, 1]" in err
+
+
 def test_console_script_help_lists_the_commands():
     out = subprocess.run(
         [sys.executable, "-m", "offroad_sim.cli", "--help"], capture_output=True, text=True, check=True

@@ -8,23 +8,35 @@ from typing import Any
 
 from tqdm import tqdm
 
-from offroad_sim.eval.episode import run_episode, summarize
+from offroad_sim.eval.episode import pilot_config, run_episode, summarize
 from offroad_sim.io import write_json
 
 
 def run_campaign(
-    scenario: str, seeds: Iterable[int], *, perception: str = "oracle", out: str | Path | None = None
+    scenario: str,
+    seeds: Iterable[int],
+    *,
+    perception: str = "oracle",
+    out: str | Path | None = None,
+    hazard_min_confidence: float | None = None,
 ) -> dict[str, Any]:
-    """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``."""
+    """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``.
+
+    ``hazard_min_confidence``: see :func:`offroad_sim.eval.episode.run_episode`.
+    """
     seeds = list(seeds)
+    gate = pilot_config(hazard_min_confidence).hazard_min_confidence  # checked before the first drive
     scores = []
     for seed in tqdm(seeds, desc=f"{scenario} ({perception})", unit="episode"):
-        rec = run_episode(scenario, seed, perception=perception, progress=False)
+        rec = run_episode(
+            scenario, seed, perception=perception, progress=False, hazard_min_confidence=hazard_min_confidence
+        )
         scores.append({k: v for k, v in rec.score.items() if k != "events"} | {"events": rec.events})
     result = {
         "summary": {
             "scenario": scenario,
             "perception": perception,
+            "hazard_min_confidence": gate,
             "seeds": seeds,
             **summarize(scores),
         },

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ from offroad_sim.errors import InputError
 from offroad_sim.eval.plots import overlay, world_map
 from offroad_sim.io import atomic_write, save_figure, write_json
 from offroad_sim.perception.segmenter import OracleSegmenter, Segmenter
+from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
 
 PANEL_PX = 256  # camera panel size in the video [px]
@@ -44,6 +46,21 @@ def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
     from offroad_sim.perception.inference import load_segmenter
 
     return load_segmenter(perception)
+
+
+def pilot_config(hazard_min_confidence: float | None = None) -> TraversabilityConfig:
+    """The pilot's traversability settings, with the hazard confidence gate replaced if given.
+
+    Raises:
+        InputError: a gate outside [0, 1].
+    """
+    if hazard_min_confidence is None:
+        return DEFAULT_CONFIG
+    if not 0.0 <= hazard_min_confidence <= 1.0:
+        raise InputError(
+            f"--hazard-min-confidence: expected a number in [0, 1], got {hazard_min_confidence!r}"
+        )
+    return dataclasses.replace(DEFAULT_CONFIG, hazard_min_confidence=float(hazard_min_confidence))
 
 
 def _annotate(
@@ -89,8 +106,14 @@ def run_episode(
     max_steps: int | None = None,
     progress: bool = True,
     env_kwargs: dict[str, Any] | None = None,
+    hazard_min_confidence: float | None = None,
 ) -> EpisodeRecord:
-    """Drives one episode with the pilot and returns its record (nothing is written)."""
+    """Drives one episode with the pilot and returns its record (nothing is written).
+
+    ``hazard_min_confidence`` overrides the pilot's confidence gate on hazard pixels
+    (``TraversabilityConfig.hazard_min_confidence``; 0 counts every predicted hazard pixel).
+    """
+    config = pilot_config(hazard_min_confidence)
     env = gym.make(
         ENV_ID,
         scenario=scenario,
@@ -102,7 +125,7 @@ def run_episode(
     )
     try:
         obs, info = env.reset(seed=seed)
-        pilot = Pilot(make_segmenter(perception, env), env.unwrapped.camera)
+        pilot = Pilot(make_segmenter(perception, env), env.unwrapped.camera, config=config)
         limit = max_steps or env.spec.max_episode_steps
         trajectory, events, frames = [(info["x"], info["y"])], [], []
         bar = tqdm(
@@ -138,6 +161,7 @@ def run_episode(
             "scenario": scenario,
             "seed": seed,
             "perception": perception,
+            "hazard_min_confidence": config.hazard_min_confidence,
             "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
         }
         return EpisodeRecord(
@@ -172,13 +196,20 @@ def drive(
     camera_px: int = 128,
     video: bool = True,
     max_steps: int | None = None,
+    hazard_min_confidence: float | None = None,
 ) -> dict[str, Any]:
     """Drives one episode and writes ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
     from offroad_sim.world import generate_world
 
     out = Path(out_dir)
     rec = run_episode(
-        scenario, seed, perception=perception, camera_px=camera_px, video=video, max_steps=max_steps
+        scenario,
+        seed,
+        perception=perception,
+        camera_px=camera_px,
+        video=video,
+        max_steps=max_steps,
+        hazard_min_confidence=hazard_min_confidence,
     )
     world = generate_world(scenario, seed)
     s = rec.score

@@ -8,6 +8,7 @@ import torch.nn.functional as F
 
 from offroad_sim.perception.models import MODEL_NAMES, build, count_parameters, model_options
 from offroad_sim.perception.models.fcn import AttentionGate
+from offroad_sim.perception.models.layers import fold_batch_norms
 from offroad_sim.perception.models.psp_fcn import PyramidMaxPool
 
 NUM_CLASSES = 6
@@ -154,6 +155,28 @@ def test_deeplab_fine_refinement_starts_as_the_plain_model_and_learns(size: tupl
     assert fine.fine_refine[-1].weight.grad.abs().sum() > 0
     extra = count_parameters(fine) - count_parameters(plain)
     assert 0 < extra < 0.05 * count_parameters(plain)
+
+
+@pytest.mark.parametrize(
+    "options", [{"width": 0.125}, {"width": 0.125, "fine_channels": 4, "output_stride": 8}]
+)
+def test_folding_batch_norms_keeps_the_outputs(options: dict) -> None:
+    torch.manual_seed(0)
+    model = build("deeplabv3plus_resnet18", NUM_CLASSES, **options)
+    # Non-trivial statistics: a few training-mode passes move the running means and variances.
+    with torch.no_grad():
+        for _ in range(3):
+            model(torch.randn(2, 3, 64, 64) * 2 + 0.5)
+    model.eval()
+    x = torch.randn(2, 3, 64, 96)
+    with torch.no_grad():
+        before = model(x)
+        norms = sum(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+        assert fold_batch_norms(model) == norms > 20
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+        torch.testing.assert_close(model(x), before, atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match="eval mode"):
+        fold_batch_norms(build("deeplabv3plus_resnet18", NUM_CLASSES, width=0.125))
 
 
 def test_width_scales_parameters() -> None:

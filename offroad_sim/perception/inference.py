@@ -24,6 +24,7 @@ from torch import nn
 from offroad_sim.classes import LOW_VEGETATION, NUM_CLASSES, ClassSet
 from offroad_sim.perception.checkpoint import CheckpointError, check_state_dict, load_checkpoint
 from offroad_sim.perception.models import build
+from offroad_sim.perception.models.layers import fold_batch_norms
 from offroad_sim.perception.segmenter import Segmentation
 from offroad_sim.perception.torch_data import Normalization, class_set_of, resize_image
 from offroad_sim.resources import data_dir
@@ -96,7 +97,8 @@ class TorchSegmenter:
     Attributes:
         name: checkpoint folder name.
         path: checkpoint folder.
-        model: the network, in eval mode.
+        model: the network, in eval mode, prepared for inference only (batch norms folded into the
+            convolutions, channels-last weights): do not train it.
         meta: the checkpoint's ``model.json``.
         class_set: class set the model predicts (from ``meta["classes"]``).
         classes: class names, the order of the probability axis.
@@ -108,6 +110,10 @@ class TorchSegmenter:
         self.path = path
         self.name = path.name
         self.model = model.float().eval()
+        # Inference only: batch norms folded into their convolutions and channels-last weights are
+        # faster on the CPU and give the same logits up to float rounding.
+        fold_batch_norms(self.model)
+        self.model = self.model.to(memory_format=torch.channels_last)
         self.meta = meta
         self.class_set = class_set_of(meta["classes"])
         self.classes = self.class_set.names

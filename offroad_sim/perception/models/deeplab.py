@@ -71,6 +71,10 @@ class BasicBlock(nn.Module):
                 nn.Conv2d(c_in, c_out, 1, stride=stride, bias=False), nn.BatchNorm2d(c_out)
             )
 
+    def conv_bn_pairs(self) -> tuple[tuple[str, str], ...]:
+        """Convolution and batch-norm attributes applied in sequence (for ``fold_batch_norms``)."""
+        return (("conv1", "bn1"), ("conv2", "bn2"))
+
     def forward(self, x: Tensor) -> Tensor:
         """Return ``relu(bn2(conv2(relu(bn1(conv1(x))))) + shortcut(x))``."""
         y = F.relu(self.bn1(self.conv1(x)), inplace=True)

@@ -95,3 +95,48 @@ def init_bilinear_(conv: nn.ConvTranspose2d) -> None:
     conv.weight.copy_(eye[:, :, None, None] * kernel)
     if conv.bias is not None:
         conv.bias.zero_()
+
+
+def fold_conv_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
+    """Folds ``bn`` (its running statistics and affine terms) into ``conv``, in place; ``bn`` is then redundant.
+
+    ``conv(x)`` afterwards equals ``bn(conv(x))`` of before in eval mode (the result gets a bias).
+    """
+    with torch.no_grad():
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+        conv.weight.mul_(scale.view(-1, *([1] * (conv.weight.dim() - 1))))
+        folded = (bias - bn.running_mean) * scale + bn.bias
+        if conv.bias is None:
+            conv.bias = nn.Parameter(folded)
+        else:
+            conv.bias.copy_(folded)
+
+
+def fold_batch_norms(model: nn.Module) -> int:
+    """Folds every batch norm that directly follows a convolution into it, for inference; returns the count.
+
+    Pairs are the ``Conv2d, BatchNorm2d`` neighbours inside an ``nn.Sequential`` and those a module
+    names in a ``conv_bn_pairs()`` method (attribute-name pairs, for blocks whose ``forward`` applies
+    them in sequence). A folded batch norm becomes ``nn.Identity``. The model must be in eval mode, and
+    must not be trained afterwards (the statistics are gone). Outputs are unchanged up to rounding.
+    """
+    if model.training:
+        raise ValueError("fold_batch_norms: put the model in eval mode first")
+    count = 0
+    for module in list(model.modules()):
+        if isinstance(module, nn.Sequential):
+            names = list(module._modules)
+            for a, b in zip(names, names[1:], strict=False):
+                conv, bn = module._modules[a], module._modules[b]
+                if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+                    fold_conv_bn(conv, bn)
+                    module._modules[b] = nn.Identity()
+                    count += 1
+        for conv_name, bn_name in getattr(module, "conv_bn_pairs", lambda: ())():
+            conv, bn = getattr(module, conv_name), getattr(module, bn_name)
+            if isinstance(bn, nn.BatchNorm2d):
+                fold_conv_bn(conv, bn)
+                setattr(module, bn_name, nn.Identity())
+                count += 1
+    return count

@@ -157,3 +157,18 @@ def test_train_seg_then_eval_seg_through_the_cli(tmp_path):
         main(["eval-seg", "--checkpoint", str(tmp_path / "missing"), "--data", str(data), "--out", str(out)])
         == 2
     )
+
+
+def test_quick_bench_writes_every_measurement(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["physics"]["steps_per_s"] > 0
+    assert [(r["size_px"], r["shadows"]) for r in result["render"]] == [(128, "baked")]
+    assert 0 < result["render"][0]["rgb_ms"] <= result["render"][0]["rgb_depth_labels_ms"] * 1.5
+    assert result["segmenter"]["predict_ms_median"] > 0
+    assert result["segmenter"]["checkpoint"].endswith("default")
+    for key in ("closed_loop", "closed_loop_default"):
+        assert result[key]["steps"] == 30 and result[key]["steps_per_s_median"] > 0
+    assert result["closed_loop_default"]["perception"] == "default"
+    assert "segmenter_default_128px_ms" in json.loads(capsys.readouterr().out)

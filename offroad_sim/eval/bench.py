@@ -1,4 +1,4 @@
-"""Speed benchmark: physics steps per second and milliseconds per rendered frame.
+"""Speed benchmark: physics steps per second, milliseconds per rendered frame and per segmented frame.
 
 Timings are medians over repeated runs, measured in one process; ``offroad-sim bench`` prints
 them and writes JSON. Targets belong here, never in tests (shared machines are noisy).
@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from offroad_sim.io import write_json
@@ -40,20 +41,20 @@ def _drive_ahead(sim: Simulation) -> None:
     sim.reset(Pose2(*sim.world.trail.point_at(20.0)))
 
 
-def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200) -> dict:
-    """Oracle pilot + env at 128 px: physics, rendering, labels, traversability and controller per step."""
+def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, perception: str = "oracle") -> dict:
+    """Pilot + env at 128 px: physics, rendering, labels, segmentation, traversability and controller per step."""
     import gymnasium as gym
 
     from offroad_sim.control.pilot import Pilot
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.perception.segmenter import OracleSegmenter
+    from offroad_sim.eval.episode import make_segmenter
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
     try:
         obs, info = env.reset(seed=seed)
-        pilot = Pilot(OracleSegmenter(lambda: env.unwrapped.frame.labels), env.unwrapped.camera)
+        pilot = Pilot(make_segmenter(perception, env), env.unwrapped.camera)
         times = []
-        for _ in tqdm(range(steps), desc="closed loop", unit="step"):
+        for _ in tqdm(range(steps), desc=f"closed loop ({perception})", unit="step"):
             t0 = time.perf_counter()
             action = pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth).action
             obs, _, terminated, truncated, info = env.step(action)
@@ -65,6 +66,7 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200) -> dict:
         env.close()
     med = float(np.median(times))
     return {
+        "perception": perception,
         "steps": steps,
         "step_ms_median": med * 1e3,
         "steps_per_s_median": 1.0 / med,
@@ -99,6 +101,17 @@ def run_benchmark(
     finally:
         sim.close()
 
+    from offroad_sim.perception.inference import load_segmenter
+
+    sim = Simulation(world, camera_spec_for(world, 128, 128))
+    try:
+        _drive_ahead(sim)
+        frame = sim.render_front(depth=False, labels=False).rgb
+    finally:
+        sim.close()
+    segmenter = load_segmenter("default")
+    segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
+
     rows = []
     jobs = [(s, sh) for sh in shadows for s in sizes]
     for size, mode in tqdm(jobs, desc="render configurations", unit="cfg"):
@@ -112,6 +125,7 @@ def run_benchmark(
         rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
 
     loop = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200)
+    loop_default = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200, perception="default")
 
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
     result = {
@@ -126,9 +140,20 @@ def run_benchmark(
         },
         "physics": {"steps_per_s": physics_sps, "realtime_factor": physics_sps * 0.005},
         "render": rows,
+        "segmenter": {
+            "checkpoint": str(segmenter.path),
+            "frame_px": 128,
+            "threads": torch.get_num_threads(),
+            "predict_ms_median": segment_ms,
+            "target_ms": 15.0,
+        },
         "closed_loop": loop,
+        "closed_loop_default": loop_default,
         "summary": {
             "closed_loop_oracle_steps_per_s_128px": round(loop["steps_per_s_median"], 1),
+            "closed_loop_default_model_steps_per_s_128px": round(loop_default["steps_per_s_median"], 1),
+            "segmenter_default_128px_ms": round(segment_ms, 2),
+            "segmenter_meets_target": segment_ms <= 15.0,
             "physics_steps_per_s": round(physics_sps, 1),
             "rgb_depth_labels_128px_baked_shadows_ms": round(key["rgb_depth_labels_ms"], 2),
             "target_ms": 15.0,

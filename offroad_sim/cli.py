@@ -180,6 +180,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_gate_argument(p: argparse.ArgumentParser) -> None:
+    """The pilot's hazard confidence gate, shared by ``drive`` and ``evaluate``."""
+    p.add_argument(
+        "--hazard-min-confidence",
+        type=float,
+        default=None,
+        metavar="0..1",
+        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
+    )
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -230,13 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--perception", default="oracle", help="oracle, default (shipped model) or a checkpoint folder"
     )
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument(
-        "--hazard-min-confidence",
-        type=float,
-        default=None,
-        metavar="0..1",
-        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
-    )
+    _add_gate_argument(p)
     p.add_argument(
         "--camera-px",
         type=int,
@@ -254,13 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
     p.add_argument("--perception", default="oracle")
     p.add_argument("--out", default=None, help="JSON output path")
-    p.add_argument(
-        "--hazard-min-confidence",
-        type=float,
-        default=None,
-        metavar="0..1",
-        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
-    )
+    _add_gate_argument(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")
@@ -289,7 +288,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=float, default=None, help="channel width multiplier")
     p.add_argument("--batch-size", type=_positive_int, default=16)
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
+    p.add_argument(
+        "--lr-schedule", default="constant", help="constant or cosine (per epoch, to 1 %% of --lr)"
+    )
     p.add_argument("--weight-decay", type=float, default=1e-4)
     p.add_argument(
         "--class-weight",

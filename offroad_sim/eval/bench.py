@@ -101,18 +101,8 @@ def run_benchmark(
     finally:
         sim.close()
 
-    from offroad_sim.perception.inference import load_segmenter
-
-    sim = Simulation(world, camera_spec_for(world, 128, 128))
-    try:
-        _drive_ahead(sim)
-        frame = sim.render_front(depth=False, labels=False).rgb
-    finally:
-        sim.close()
-    segmenter = load_segmenter("default")
-    segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
-
     rows = []
+    frame = None  # the 128 px baked-shadow view, segmented below
     jobs = [(s, sh) for sh in shadows for s in sizes]
     for size, mode in tqdm(jobs, desc="render configurations", unit="cfg"):
         sim = Simulation(world, camera_spec_for(world, size, size), shadows=mode)
@@ -120,9 +110,16 @@ def run_benchmark(
             _drive_ahead(sim)
             rgb = _median_ms(lambda sim=sim: sim.render_front(depth=False, labels=False), repeats)
             full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
+            if (size, mode) == (128, "baked"):
+                frame = sim.render_front(depth=False, labels=False).rgb
         finally:
             sim.close()
         rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
+
+    from offroad_sim.perception.inference import load_segmenter
+
+    segmenter = load_segmenter("default")
+    segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
 
     loop = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200)
     loop_default = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200, perception="default")

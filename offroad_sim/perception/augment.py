@@ -309,8 +309,9 @@ def augment(
 
     Variants are generated in :attr:`Preset.variants` order from the full image (the photometric ones
     from the un-mirrored original, except ``mirror_hsv``), then, for the cropping presets, each is cut
-    into the six squares and resized to ``size`` x ``size``. Random draws (one HSV draw per HSV variant, one noise field per
-    noise variant) come from ``rng`` in that order, so a seeded generator gives identical output.
+    into the six squares and resized to ``size`` x ``size``. Random draws (one HSV draw per HSV
+    variant, one noise field per noise variant) come from ``rng`` in that order, so a seeded
+    generator gives identical output.
 
     Args:
         image: H x W x 3 RGB, uint8 or float32 in [0, 1].

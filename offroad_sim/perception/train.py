@@ -414,8 +414,8 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
         state = _load_state(config)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
-        for group in optimizer.param_groups:
-            group["lr"], group["weight_decay"] = config.lr, config.weight_decay
+        for group in optimizer.param_groups:  # the rate is set per epoch below
+            group["weight_decay"] = config.weight_decay
         torch.set_rng_state(state["torch_rng"])
         history, val_metrics = list(state["history"]), dict(state["val_metrics"])
         wall_before = float(state["wall_time_s"])

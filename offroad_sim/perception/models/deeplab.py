@@ -10,10 +10,11 @@
 * Optional fine refinement (``fine_channels > 0``, not in the paper): the stride-4 logits are upsampled
   to stride 2, concatenated with the stem's stride-2 features projected to ``fine_channels``, passed
   through two separable 3 x 3 convolutions and a 1 x 1 convolution whose output, upsampled to the
-  input size, is *added* to the upsampled logits. That last convolution starts at zero, so a model with the refinement computes
-  exactly what the same weights compute without it until training changes it, and a checkpoint
-  without it fine-tunes into one with it. It sharpens class borders, where most errors of small
-  and thin classes lie at 128 px, for about 3 % more multiply-adds.
+  input size, is *added* to the upsampled logits. That last convolution starts at zero, so a model
+  with the refinement computes exactly what the same weights compute without it until training
+  changes it, and a checkpoint without it fine-tunes into one with it. It sharpens class borders,
+  where most errors of small and thin classes lie at 128 px, for about 4 % more multiply-adds
+  (width 0.5, ``fine_channels=16``, 128 px).
 
 As in the DeepLabv3+ paper, the 3 x 3 convolutions of ASPP and decoder are depthwise separable (depthwise +
 BN + ReLU, pointwise + BN + ReLU): with 256 channels the whole model has about 12.3 M parameters, of which

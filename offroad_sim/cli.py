@@ -43,6 +43,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         video=not args.no_video,
         max_steps=args.max_steps,
         hazard_min_confidence=args.hazard_min_confidence,
+        hazard_memory_frames=args.hazard_memory,
     )
     outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
     print(
@@ -63,6 +64,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         perception=args.perception,
         out=args.out,
         hazard_min_confidence=args.hazard_min_confidence,
+        hazard_memory_frames=args.hazard_memory,
     )
     print(json.dumps(result["summary"], indent=2))
     return 0
@@ -180,14 +182,22 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_gate_argument(p: argparse.ArgumentParser) -> None:
-    """The pilot's hazard confidence gate, shared by ``drive`` and ``evaluate``."""
+def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
+    """The pilot's hazard confidence gate and hazard memory, shared by ``drive`` and ``evaluate``."""
     p.add_argument(
         "--hazard-min-confidence",
         type=float,
         default=None,
         metavar="0..1",
         help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
+    )
+    p.add_argument(
+        "--hazard-memory",
+        type=_non_negative_int,
+        default=None,
+        metavar="FRAMES",
+        help="pilot: brake for a hazard once it was seen in this many views, kept on the ground by "
+        "dead reckoning (default 3; 0: no memory, brake on each frame's hazard test)",
     )
 
 
@@ -201,7 +211,7 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _seed(text: str) -> int:
+def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -220,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="render one frame of a world and write its pictures")
     p.add_argument("--scenario", default="trail_easy", help="shipped scenario name or a .yaml path")
-    p.add_argument("--seed", type=_seed, default=0, help="world seed (non-negative integer)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="world seed (non-negative integer)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--width", type=int, default=256, help="image width [px] (16..2048)")
     p.add_argument("--height", type=int, default=256, help="image height [px] (16..2048)")
@@ -236,12 +246,12 @@ def build_parser() -> argparse.ArgumentParser:
         "drive", help="drive one closed-loop episode; write score.json, trajectory.png, drive.mp4"
     )
     p.add_argument("--scenario", default="trail_easy", help="shipped scenario name or a .yaml path")
-    p.add_argument("--seed", type=_seed, default=0, help="world seed")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="world seed")
     p.add_argument(
         "--perception", default="oracle", help="oracle, default (shipped model) or a checkpoint folder"
     )
     p.add_argument("--out", required=True, help="output folder")
-    _add_gate_argument(p)
+    _add_pilot_arguments(p)
     p.add_argument(
         "--camera-px",
         type=int,
@@ -259,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
     p.add_argument("--perception", default="oracle")
     p.add_argument("--out", default=None, help="JSON output path")
-    _add_gate_argument(p)
+    _add_pilot_arguments(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")
@@ -311,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--size", type=_positive_int, default=None, help="training sample side [px]")
     p.add_argument("--class-set", default="ycor8", choices=("ycor8", "fcn6"))
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--seed", type=_non_negative_int, default=0)
     p.add_argument("--threads", type=_positive_int, default=2)
     p.set_defaults(func=_cmd_train_seg, extra_input_errors=(ValueError, FileNotFoundError))
 

@@ -103,6 +103,19 @@ def test_the_hazard_confidence_gate_reaches_the_pilot_and_is_checked(tmp_path, c
     assert "--hazard-min-confidence" in err and "[0, 1]" in err
 
 
+def test_the_hazard_memory_reaches_the_pilot_and_is_checked(tmp_path, capsys):
+    args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
+    for flag, frames in ((["--hazard-memory", "0"], 0), ([], 3), (["--hazard-memory", "5"], 5)):
+        out = tmp_path / f"m{frames}"
+        assert main([*args, "--out", str(out), *flag]) == 0
+        assert json.loads((out / "score.json").read_text())["hazard_memory_frames"] == frames
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", "--seeds", "0:1", "--hazard-memory", "-1"])
+    assert exc.value.code == 2
+    assert "--hazard-memory" in capsys.readouterr().err
+
+
 def test_console_script_help_lists_the_commands():
     out = subprocess.run(
         [sys.executable, "-m", "offroad_sim.cli", "--help"], capture_output=True, text=True, check=True

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
 from offroad_sim.control.trail_controller import ControlDecision, TrailController
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.perception.segmenter import Segmentation, Segmenter
@@ -29,11 +31,17 @@ class Pilot:
     began (``hazard_latch_speed_mps``) until the hazard is gone: a corridor that shrinks as the
     vehicle slows would otherwise release the brake and re-brake in bursts.
 
+    With ``memory`` the brake decision comes from a ``HazardMemory``: hazard evidence kept on the
+    ground across frames by dead reckoning from the measured speed and yaw rate, so a hazard must be
+    seen in several frames before it brakes and is not forgotten when it leaves the image.
+
     Args:
         segmenter: labels the RGB frame.
         camera: the camera that took the frames.
         controller: maps the estimate to an action (default: ``TrailController()``).
         config: traversability parameters.
+        memory: hazard-memory parameters, or None for the per-frame hazard test.
+        dt_s: time between frames [s] (used by the memory).
     """
 
     def __init__(
@@ -42,19 +50,38 @@ class Pilot:
         camera: CameraSpec,
         controller: TrailController | None = None,
         config: TraversabilityConfig = DEFAULT_CONFIG,
+        memory: HazardMemoryConfig | None = None,
+        dt_s: float = 0.1,
     ) -> None:
         self.segmenter = segmenter
         self.camera = camera
         self.controller = controller or TrailController()
         self.config = config
+        self.memory = None if memory is None else HazardMemory(memory, dt_s)
         self.hazard_latch_speed_mps: float | None = None
 
     def reset(self) -> None:
-        """Forgets the hazard latch (call between episodes)."""
+        """Forgets the hazard latch and the hazard memory (call between episodes)."""
         self.hazard_latch_speed_mps = None
+        if self.memory is not None:
+            self.memory.reset()
 
-    def step(self, rgb: np.ndarray, speed_mps: float, depth: np.ndarray | None = None) -> PilotStep:
-        """One control step: segment, estimate traversability, decide."""
+    def step(
+        self,
+        rgb: np.ndarray,
+        speed_mps: float,
+        depth: np.ndarray | None = None,
+        yaw_rate_rps: float | None = None,
+    ) -> PilotStep:
+        """One control step: segment, estimate traversability, decide.
+
+        Args:
+            rgb: H x W x 3 uint8 camera frame.
+            speed_mps: measured speed [m/s].
+            depth: optional H x W planar depth [m].
+            yaw_rate_rps: measured yaw rate over the last step [rad/s], positive = left; required
+                with a hazard memory.
+        """
         seg = self.segmenter.predict(rgb)
         latch = self.hazard_latch_speed_mps
         corridor_speed = speed_mps if latch is None else max(speed_mps, latch)
@@ -66,6 +93,11 @@ class Pilot:
             confidence=seg.confidence,
             config=self.config,
         )
+        if self.memory is not None:
+            if yaw_rate_rps is None:
+                raise ValueError("a Pilot with a hazard memory needs yaw_rate_rps at every step")
+            hazard = self.memory.update(est.hazard, speed_mps, yaw_rate_rps, self.config)
+            est = dataclasses.replace(est, hazard=hazard)
         self.hazard_latch_speed_mps = corridor_speed if est.hazard.detected else None
         decision = self.controller.decide(est, speed_mps)
         return PilotStep(action=decision.action(), segmentation=seg, estimate=est, decision=decision)

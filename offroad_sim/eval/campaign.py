@@ -8,7 +8,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from offroad_sim.eval.episode import pilot_config, run_episode, summarize
+from offroad_sim.eval.episode import hazard_memory_config, pilot_config, run_episode, summarize
 from offroad_sim.io import write_json
 
 
@@ -19,17 +19,25 @@ def run_campaign(
     perception: str = "oracle",
     out: str | Path | None = None,
     hazard_min_confidence: float | None = None,
+    hazard_memory_frames: int | None = None,
 ) -> dict[str, Any]:
     """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``.
 
-    ``hazard_min_confidence``: see :func:`offroad_sim.eval.episode.run_episode`.
+    ``hazard_min_confidence``, ``hazard_memory_frames``: see :func:`offroad_sim.eval.episode.run_episode`.
     """
     seeds = list(seeds)
-    gate = pilot_config(hazard_min_confidence).hazard_min_confidence  # checked before the first drive
+    # Both are checked before the first drive.
+    gate = pilot_config(hazard_min_confidence).hazard_min_confidence
+    memory = hazard_memory_config(hazard_memory_frames)
     scores = []
     for seed in tqdm(seeds, desc=f"{scenario} ({perception})", unit="episode"):
         rec = run_episode(
-            scenario, seed, perception=perception, progress=False, hazard_min_confidence=hazard_min_confidence
+            scenario,
+            seed,
+            perception=perception,
+            progress=False,
+            hazard_min_confidence=hazard_min_confidence,
+            hazard_memory_frames=hazard_memory_frames,
         )
         scores.append({k: v for k, v in rec.score.items() if k != "events"} | {"events": rec.events})
     result = {
@@ -37,6 +45,7 @@ def run_campaign(
             "scenario": scenario,
             "perception": perception,
             "hazard_min_confidence": gate,
+            "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
             "seeds": seeds,
             **summarize(scores),
         },

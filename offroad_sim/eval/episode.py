@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
@@ -63,6 +64,26 @@ def pilot_config(hazard_min_confidence: float | None = None) -> TraversabilityCo
     return dataclasses.replace(DEFAULT_CONFIG, hazard_min_confidence=float(hazard_min_confidence))
 
 
+def hazard_memory_config(frames: int | None = None) -> HazardMemoryConfig | None:
+    """The pilot's hazard memory: the default one for None, none for 0, else one confirming after
+    ``frames`` views.
+
+    Raises:
+        InputError: a negative frame count.
+    """
+    if frames is None:
+        return DEFAULT_HAZARD_MEMORY
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise InputError(f"--hazard-memory: expected a whole number of frames >= 0, got {frames!r}")
+    if frames == 0:
+        return None
+    return dataclasses.replace(
+        DEFAULT_HAZARD_MEMORY,
+        confirm_frames=frames,
+        max_evidence=max(frames, DEFAULT_HAZARD_MEMORY.max_evidence),
+    )
+
+
 def _annotate(
     step: PilotStep, obs_rgb: np.ndarray, info: dict[str, Any], chase: np.ndarray | None
 ) -> np.ndarray:
@@ -107,13 +128,17 @@ def run_episode(
     progress: bool = True,
     env_kwargs: dict[str, Any] | None = None,
     hazard_min_confidence: float | None = None,
+    hazard_memory_frames: int | None = None,
 ) -> EpisodeRecord:
     """Drives one episode with the pilot and returns its record (nothing is written).
 
     ``hazard_min_confidence`` overrides the pilot's confidence gate on hazard pixels
     (``TraversabilityConfig.hazard_min_confidence``; 0 counts every predicted hazard pixel).
+    ``hazard_memory_frames`` sets the views a hazard needs before the pilot brakes for it
+    (``HazardMemoryConfig.confirm_frames``; 0: no memory, the per-frame hazard test).
     """
     config = pilot_config(hazard_min_confidence)
+    memory = hazard_memory_config(hazard_memory_frames)
     env = gym.make(
         ENV_ID,
         scenario=scenario,
@@ -125,7 +150,13 @@ def run_episode(
     )
     try:
         obs, info = env.reset(seed=seed)
-        pilot = Pilot(make_segmenter(perception, env), env.unwrapped.camera, config=config)
+        pilot = Pilot(
+            make_segmenter(perception, env),
+            env.unwrapped.camera,
+            config=config,
+            memory=memory,
+            dt_s=env.unwrapped.control_dt,
+        )
         limit = max_steps or env.spec.max_episode_steps
         trajectory, events, frames = [(info["x"], info["y"])], [], []
         bar = tqdm(
@@ -138,7 +169,12 @@ def run_episode(
         )
         steps = 0
         while True:
-            step = pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth)
+            step = pilot.step(
+                obs["rgb"],
+                info["speed_mps"],
+                depth=env.unwrapped.frame.depth,
+                yaw_rate_rps=float(obs["state"][1]),
+            )
             rgb = obs["rgb"]
             obs, _, terminated, truncated, info = env.step(step.action)
             steps += 1
@@ -162,6 +198,7 @@ def run_episode(
             "seed": seed,
             "perception": perception,
             "hazard_min_confidence": config.hazard_min_confidence,
+            "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
             "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
         }
         return EpisodeRecord(
@@ -197,6 +234,7 @@ def drive(
     video: bool = True,
     max_steps: int | None = None,
     hazard_min_confidence: float | None = None,
+    hazard_memory_frames: int | None = None,
 ) -> dict[str, Any]:
     """Drives one episode and writes ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
     from offroad_sim.world import generate_world
@@ -210,6 +248,7 @@ def drive(
         video=video,
         max_steps=max_steps,
         hazard_min_confidence=hazard_min_confidence,
+        hazard_memory_frames=hazard_memory_frames,
     )
     world = generate_world(scenario, seed)
     s = rec.score

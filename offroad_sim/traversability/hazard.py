@@ -29,6 +29,8 @@ class GroundGrid:
         non_traversable: (nx, ny) int counts of non-traversable pixels (confident ones only when a
             confidence threshold applies).
         traversable: (nx, ny) int counts of traversable pixels.
+        unconfident: (nx, ny) int counts of non-traversable pixels left out of ``non_traversable``
+            for their low confidence (zeros without a confidence threshold).
     """
 
     cell_m: float
@@ -36,6 +38,7 @@ class GroundGrid:
     y_min_m: float
     non_traversable: np.ndarray
     traversable: np.ndarray
+    unconfident: np.ndarray
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
@@ -134,8 +137,10 @@ def near_field_hazard(
     x, y, point_labels = x[on_grid], y[on_grid], flat_labels[on_grid]
 
     blocked = class_mask(point_labels, NON_TRAVERSABLE_LUT)
+    unconfident = np.zeros_like(blocked)
     if confidence is not None and config.hazard_min_confidence > 0.0:
-        blocked &= confidence.ravel()[on_grid] >= config.hazard_min_confidence
+        unconfident = blocked & (confidence.ravel()[on_grid] < config.hazard_min_confidence)
+        blocked &= ~unconfident
     free = class_mask(point_labels, TRAVERSABLE_LUT)
     grid = GroundGrid(
         cell_m=config.grid_cell_m,
@@ -143,6 +148,7 @@ def near_field_hazard(
         y_min_m=-config.grid_y_half_m,
         non_traversable=np.bincount(cell[blocked], minlength=nx * ny).reshape(nx, ny),
         traversable=np.bincount(cell[free], minlength=nx * ny).reshape(nx, ny),
+        unconfident=np.bincount(cell[unconfident], minlength=nx * ny).reshape(nx, ny),
     )
 
     corridor = config.corridor

@@ -77,8 +77,8 @@ def test_turning_moves_a_remembered_hazard_to_the_other_side():
     for _ in range(10):  # 1 s turning left at 0.3 rad/s, standing
         memory.update(frame(free=False), 0.0, 0.3, CFG)
     assert memory.pose[2] == pytest.approx(0.3)
-    ((vx, vy, evidence),) = memory.remembered_m()
-    assert evidence == 1
+    ((vx, vy, evidence, confirmed),) = memory.remembered_m()
+    assert evidence == 1 and confirmed == 1
     assert vy == pytest.approx(-8.1 * math.sin(0.3), abs=0.25)  # now to the right
     assert vx == pytest.approx(8.1 * math.cos(0.3), abs=0.25)
 
@@ -190,3 +190,22 @@ def test_hazard_memory_config_from_a_frame_count():
     for bad in (-1, 1.5, True):
         with pytest.raises(InputError, match="--hazard-memory"):
             hazard_memory_config(bad)
+
+
+def test_the_video_ground_panel_shows_confirmed_hazards_inside_the_corridor():
+    from offroad_sim.eval.episode import PANEL_PX, _ground_panel
+
+    labels, depth = flat_scene(obstacle=True)
+    rgb = np.zeros((*labels.shape, 3), np.uint8)
+    pilot = Pilot(OracleSegmenter(lambda: labels), CAMERA, memory=HazardMemoryConfig(confirm_frames=2))
+    first = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG)
+    panel = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG)
+    assert panel.shape == (PANEL_PX, round(PANEL_PX * 2 * CFG.grid_y_half_m / CFG.grid_x_max_m), 3)
+    red = np.argwhere(np.all(panel == (255, 30, 30), axis=-1))
+    assert len(red) and not np.all(first == (255, 30, 30), axis=-1).any()  # confirmed on the 2nd view
+    # The obstacle lies 5-6 m ahead, centred: rows for x in [5, 6] m, the middle columns.
+    scale = PANEL_PX / CFG.grid_x_max_m
+    assert (CFG.grid_x_max_m - 6.3) * scale <= red[:, 0].min() and red[:, 0].max() <= (
+        CFG.grid_x_max_m - 4.7
+    ) * scale
+    assert abs(red[:, 1].mean() - panel.shape[1] / 2) < 0.6 * scale

@@ -117,9 +117,10 @@ class HazardMemory:
         return len(self._codes)
 
     def remembered_m(self) -> np.ndarray:
-        """(N, 3) vehicle-frame x [m], y [m] and evidence of the cells that held a hazard cluster."""
+        """(N, 4) vehicle-frame x [m], y [m], evidence and confirmed flag (1/0) of the cells that held
+        a hazard cluster."""
         x, y = self._cells_in_vehicle_frame(self._codes[self._hit])
-        return np.stack([x, y, self._evidence[self._hit]], axis=1)
+        return np.stack([x, y, self._evidence[self._hit], self._confirmed[self._hit]], axis=1)
 
     def _advance(self, speed_mps: float, yaw_rate_rps: float) -> None:
         """Integrates the motion since the last frame (mean speed, constant yaw rate)."""

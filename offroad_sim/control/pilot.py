@@ -11,17 +11,29 @@ from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
 from offroad_sim.control.trail_controller import ControlDecision, TrailController
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.perception.segmenter import Segmentation, Segmenter
-from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig, TraversabilityEstimate, estimate
+from offroad_sim.traversability import (
+    DEFAULT_CONFIG,
+    NearFieldHazard,
+    TraversabilityConfig,
+    TraversabilityEstimate,
+    estimate,
+)
 
 
 @dataclass(frozen=True, eq=False)
 class PilotStep:
-    """Everything one pilot step produced (for logging and videos)."""
+    """Everything one pilot step produced (for logging and videos).
+
+    ``remembered`` is the hazard memory's ``remembered_m()`` after this step (None without a memory);
+    with a memory, ``estimate.hazard`` is the memory's corridor test and ``frame_hazard`` this frame's.
+    """
 
     action: np.ndarray
     segmentation: Segmentation
     estimate: TraversabilityEstimate
     decision: ControlDecision
+    frame_hazard: NearFieldHazard
+    remembered: np.ndarray | None = None
 
 
 class Pilot:
@@ -93,11 +105,20 @@ class Pilot:
             confidence=seg.confidence,
             config=self.config,
         )
+        frame_hazard, remembered = est.hazard, None
         if self.memory is not None:
             if yaw_rate_rps is None:
                 raise ValueError("a Pilot with a hazard memory needs yaw_rate_rps at every step")
-            hazard = self.memory.update(est.hazard, speed_mps, yaw_rate_rps, self.config)
+            hazard = self.memory.update(frame_hazard, speed_mps, yaw_rate_rps, self.config)
             est = dataclasses.replace(est, hazard=hazard)
+            remembered = self.memory.remembered_m()
         self.hazard_latch_speed_mps = corridor_speed if est.hazard.detected else None
         decision = self.controller.decide(est, speed_mps)
-        return PilotStep(action=decision.action(), segmentation=seg, estimate=est, decision=decision)
+        return PilotStep(
+            action=decision.action(),
+            segmentation=seg,
+            estimate=est,
+            decision=decision,
+            frame_hazard=frame_hazard,
+            remembered=remembered,
+        )

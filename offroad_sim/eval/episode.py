@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig, hazard_cells
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
@@ -84,10 +84,54 @@ def hazard_memory_config(frames: int | None = None) -> HazardMemoryConfig | None
     )
 
 
+def _ground_panel(step: PilotStep, config: TraversabilityConfig) -> np.ndarray:
+    """Top-down view of the pilot's ground grid, forward = up, rear axle at the bottom centre.
+
+    Grey: ground seen traversable this frame; orange: this frame's hazard clusters; dark red /
+    red: remembered hazard cells before / after confirmation; white: the stopping corridor.
+    """
+    grid = step.frame_hazard.grid
+    x_min, x_max, y_min, y_max = grid.extent_m
+    scale = PANEL_PX / (x_max - x_min)  # [px/m]
+    width = int(round((y_max - y_min) * scale))
+    panel = np.full((PANEL_PX, width, 3), 30, np.uint8)
+
+    def to_px(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return ((y_max - y) * scale).astype(int), ((x_max - x) * scale).astype(int)
+
+    cell = max(1, int(round(grid.cell_m * scale)))
+    ix, iy = np.nonzero(grid.traversable > 0)
+    cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)
+    for r, c in zip(rows, cols, strict=True):
+        panel[r : r + cell, c : c + cell] = (90, 90, 90)
+    ix, iy = np.nonzero(hazard_cells(grid, config))
+    cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)
+    for r, c in zip(rows, cols, strict=True):
+        panel[r : r + cell, c : c + cell] = (255, 150, 0)
+    if step.remembered is not None and len(step.remembered):
+        x, y, _, confirmed = step.remembered.T
+        cols, rows = to_px(x, y)
+        for r, c, ok in zip(rows, cols, confirmed, strict=True):
+            cv2.circle(panel, (int(c), int(r)), 2, (255, 30, 30) if ok else (120, 20, 20), -1)
+    corridor = config.corridor
+    front = corridor.front_offset_m
+    far = front + step.estimate.hazard.corridor_length_m
+    (c0, c1), (r0, r1) = to_px(
+        np.array([front, far]), np.array([corridor.half_width_m, -corridor.half_width_m])
+    )
+    cv2.rectangle(panel, (int(c0), int(r1)), (int(c1), int(r0)), (255, 255, 255), 1)
+    return panel
+
+
 def _annotate(
-    step: PilotStep, obs_rgb: np.ndarray, info: dict[str, Any], chase: np.ndarray | None
+    step: PilotStep,
+    obs_rgb: np.ndarray,
+    info: dict[str, Any],
+    chase: np.ndarray | None,
+    config: TraversabilityConfig = DEFAULT_CONFIG,
 ) -> np.ndarray:
-    """Video frame: camera with label overlay, fitted path, heading arrow, brake lamp; chase view."""
+    """Video frame: camera with label overlay, fitted path, heading arrow, brake lamp; the pilot's
+    ground grid and hazard memory; chase view."""
     h, w = obs_rgb.shape[:2]
     scale = PANEL_PX / h
     panel = cv2.resize(
@@ -111,10 +155,10 @@ def _annotate(
     cv2.putText(
         panel, text, (6, PANEL_PX - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA
     )
-    if chase is None:
-        return panel
-    ch = cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX))
-    return np.concatenate([panel, ch], axis=1)
+    panels = [panel, _ground_panel(step, config)]
+    if chase is not None:
+        panels.append(cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX)))
+    return np.concatenate(panels, axis=1)
 
 
 def run_episode(
@@ -185,7 +229,7 @@ def run_episode(
             trajectory.append((info["x"], info["y"]))
             events.extend(info["events"])
             if video:
-                frames.append(_annotate(step, rgb, info, env.render()))
+                frames.append(_annotate(step, rgb, info, env.render(), config))
             if terminated or truncated or steps >= limit:
                 break
         bar.close()

@@ -26,11 +26,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from offroad_sim.traversability import NearFieldHazard, TraversabilityConfig
-from offroad_sim.traversability.hazard import GroundGrid
+from offroad_sim.traversability.hazard import GroundGrid, clustered_cells
 
 
 @dataclass(frozen=True)
@@ -68,12 +67,8 @@ DEFAULT_HAZARD_MEMORY = HazardMemoryConfig()
 
 
 def hazard_cells(grid: GroundGrid, config: TraversabilityConfig) -> np.ndarray:
-    """(nx, ny) bool: cells holding a non-traversable pixel whose neighbourhood holds at least
-    ``min_hazard_hits`` of them (the per-frame test's cluster rule, over the whole grid)."""
-    hits = grid.non_traversable.astype(np.float32)
-    k = 2 * config.hazard_cluster_cells + 1
-    cluster = cv2.boxFilter(hits, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    return (hits > 0.0) & (cluster >= config.min_hazard_hits)
+    """(nx, ny) bool: the per-frame test's cluster rule applied to the whole grid, not only the corridor."""
+    return clustered_cells(grid.non_traversable, config)
 
 
 _CODE_OFFSET = 1 << 20  # cell indices are stored as (kx + OFFSET) * BASE + (ky + OFFSET)

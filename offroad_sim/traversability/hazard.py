@@ -88,6 +88,15 @@ def _pixel_geometry(camera: CameraSpec) -> tuple[np.ndarray, ...]:
     return arrays
 
 
+def clustered_cells(hits: np.ndarray, config: TraversabilityConfig = DEFAULT_CONFIG) -> np.ndarray:
+    """(nx, ny) bool: cells with a hit whose neighbourhood (``hazard_cluster_cells``) holds at least
+    ``min_hazard_hits`` hits, from (nx, ny) counts of non-traversable pixels per cell."""
+    hits = hits.astype(np.float32, copy=False)
+    k = 2 * config.hazard_cluster_cells + 1
+    cluster = cv2.boxFilter(hits, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    return (hits > 0.0) & (cluster >= config.min_hazard_hits)
+
+
 def near_field_hazard(
     labels: np.ndarray,
     camera: CameraSpec,
@@ -157,10 +166,8 @@ def near_field_hazard(
     far_end = front + max(length - config.hazard_margin_m, 0.0)
     inside = blocked & (np.abs(y) <= corridor.half_width_m) & (x >= front) & (x <= far_end)
     corridor_cells = cell[inside]
-    hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny).astype(np.float32)
-    k = 2 * config.hazard_cluster_cells + 1
-    cluster = cv2.boxFilter(hits, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    hazard_cells = ((hits > 0.0) & (cluster >= config.min_hazard_hits)).ravel()
+    hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny)
+    hazard_cells = clustered_cells(hits, config).ravel()
     in_hazard = hazard_cells[corridor_cells]
     if not np.any(in_hazard):
         return NearFieldHazard(detected=False, distance_m=math.inf, corridor_length_m=length, grid=grid)

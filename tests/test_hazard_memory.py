@@ -174,7 +174,10 @@ def test_pilot_with_memory_brakes_after_confirmation_and_needs_a_yaw_rate():
         pilot.step(rgb, 1.0, depth=depth)
     pilot.reset()
     assert pilot.memory.cells == 0
-    plain = Pilot(OracleSegmenter(lambda: labels), CAMERA)
+    from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY
+
+    assert Pilot(OracleSegmenter(lambda: labels), CAMERA).memory.config is DEFAULT_HAZARD_MEMORY
+    plain = Pilot(OracleSegmenter(lambda: labels), CAMERA, memory=None)
     assert plain.step(rgb, 1.0, depth=depth).action[1] < BRAKE_COMMAND_THRESHOLD
 
 

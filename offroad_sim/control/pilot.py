@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.control.trail_controller import ControlDecision, TrailController
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.perception.segmenter import Segmentation, Segmenter
@@ -43,9 +43,10 @@ class Pilot:
     began (``hazard_latch_speed_mps``) until the hazard is gone: a corridor that shrinks as the
     vehicle slows would otherwise release the brake and re-brake in bursts.
 
-    With ``memory`` the brake decision comes from a ``HazardMemory``: hazard evidence kept on the
-    ground across frames by dead reckoning from the measured speed and yaw rate, so a hazard must be
-    seen in several frames before it brakes and is not forgotten when it leaves the image.
+    By default the brake decision comes from a ``HazardMemory``: hazard evidence kept on the ground
+    across frames by dead reckoning from the measured speed and yaw rate, so a hazard must be seen in
+    several views before it brakes and is not forgotten when it leaves the image. ``memory=None``
+    brakes on each frame's own hazard test instead.
 
     Args:
         segmenter: labels the RGB frame.
@@ -62,7 +63,7 @@ class Pilot:
         camera: CameraSpec,
         controller: TrailController | None = None,
         config: TraversabilityConfig = DEFAULT_CONFIG,
-        memory: HazardMemoryConfig | None = None,
+        memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
         dt_s: float = 0.1,
     ) -> None:
         self.segmenter = segmenter
@@ -108,7 +109,10 @@ class Pilot:
         frame_hazard, remembered = est.hazard, None
         if self.memory is not None:
             if yaw_rate_rps is None:
-                raise ValueError("a Pilot with a hazard memory needs yaw_rate_rps at every step")
+                raise ValueError(
+                    "Pilot.step: the hazard memory needs yaw_rate_rps (measured yaw rate, rad/s) at "
+                    "every step; pass it, or build the Pilot with memory=None"
+                )
             hazard = self.memory.update(frame_hazard, speed_mps, yaw_rate_rps, self.config)
             est = dataclasses.replace(est, hazard=hazard)
             remembered = self.memory.remembered_m()

@@ -151,7 +151,8 @@ def _record_world(
             Pose2(x - math.sin(yaw) * off, y + math.cos(yaw) * off, yaw + float(rng.uniform(-0.2, 0.2)))
         )
         frame = sim.render_front()
-        pilot = Pilot(OracleSegmenter(lambda: frame.labels), camera)
+        # The per-frame hazard test, as when the shipped data sets were recorded (reproducible).
+        pilot = Pilot(OracleSegmenter(lambda: frame.labels), camera, memory=None)
         steps = max(frames * 4, 40)
         keep = set(np.linspace(0, steps - 1, frames).round().astype(int).tolist())
         for k in range(steps):

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from offroad_sim.classes import GRASS, OBSTACLE, SKY, SMOOTH_TRAIL
-from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig, hazard_cells
+from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.perception.segmenter import OracleSegmenter
 from offroad_sim.traversability import DEFAULT_CONFIG, NearFieldHazard
-from offroad_sim.traversability.hazard import GroundGrid
+from offroad_sim.traversability.hazard import GroundGrid, clustered_cells
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD, CORRIDOR
 
 CFG = DEFAULT_CONFIG
@@ -48,7 +48,7 @@ def frame(
 def test_hazard_cells_apply_the_cluster_rule_over_the_whole_grid():
     grid = frame([(12.1, 2.1), (5.1, 0.1)]).grid
     grid.non_traversable[40, 0] = 1  # a lone pixel: below min_hazard_hits
-    cells = hazard_cells(grid, CFG)
+    cells = clustered_cells(grid.non_traversable, CFG)
     assert cells.sum() == 2
     assert cells[60, 25] and cells[25, 15] and not cells[40, 0]
 
@@ -201,8 +201,8 @@ def test_the_video_ground_panel_shows_confirmed_hazards_inside_the_corridor():
     labels, depth = flat_scene(obstacle=True)
     rgb = np.zeros((*labels.shape, 3), np.uint8)
     pilot = Pilot(OracleSegmenter(lambda: labels), CAMERA, memory=HazardMemoryConfig(confirm_frames=2))
-    first = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG)
-    panel = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG)
+    first = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG, pilot.memory)
+    panel = _ground_panel(pilot.step(rgb, 1.0, depth=depth, yaw_rate_rps=0.0), CFG, pilot.memory)
     assert panel.shape == (PANEL_PX, round(PANEL_PX * 2 * CFG.grid_y_half_m / CFG.grid_x_max_m), 3)
     red = np.argwhere(np.all(panel == (255, 30, 30), axis=-1))
     assert len(red) and not np.all(first == (255, 30, 30), axis=-1).any()  # confirmed on the 2nd view

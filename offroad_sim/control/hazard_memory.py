@@ -66,11 +66,6 @@ class HazardMemoryConfig:
 DEFAULT_HAZARD_MEMORY = HazardMemoryConfig()
 
 
-def hazard_cells(grid: GroundGrid, config: TraversabilityConfig) -> np.ndarray:
-    """(nx, ny) bool: the per-frame test's cluster rule applied to the whole grid, not only the corridor."""
-    return clustered_cells(grid.non_traversable, config)
-
-
 _CODE_OFFSET = 1 << 20  # cell indices are stored as (kx + OFFSET) * BASE + (ky + OFFSET)
 _CODE_BASE = 1 << 21
 _NEIGHBOURS = np.array([dx * _CODE_BASE + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
@@ -88,7 +83,7 @@ class HazardMemory:
         dt_s: time between frames [s].
     """
 
-    def __init__(self, config: HazardMemoryConfig = HazardMemoryConfig(), dt_s: float = 0.1) -> None:
+    def __init__(self, config: HazardMemoryConfig = DEFAULT_HAZARD_MEMORY, dt_s: float = 0.1) -> None:
         if dt_s <= 0.0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         self.config = config
@@ -174,7 +169,7 @@ class HazardMemory:
             return self._corridor_hazard(hazard, config)
         self._used_at_m = self.odometer_m
         grid = hazard.grid
-        blocked = hazard_cells(grid, config)
+        blocked = clustered_cells(grid.non_traversable, config)  # the whole grid, not only the corridor
         hit = self._grid_codes(grid, blocked)
         near = np.unique((hit[:, None] + _NEIGHBOURS[None, :]).ravel())
         seen_free = (

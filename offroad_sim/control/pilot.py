@@ -24,8 +24,8 @@ from offroad_sim.traversability import (
 class PilotStep:
     """Everything one pilot step produced (for logging and videos).
 
-    ``remembered`` is the hazard memory's ``remembered_m()`` after this step (None without a memory);
-    with a memory, ``estimate.hazard`` is the memory's corridor test and ``frame_hazard`` this frame's.
+    With a memory, ``estimate.hazard`` is the memory's corridor test and ``frame_hazard`` this
+    frame's own; without one they are the same.
     """
 
     action: np.ndarray
@@ -33,7 +33,6 @@ class PilotStep:
     estimate: TraversabilityEstimate
     decision: ControlDecision
     frame_hazard: NearFieldHazard
-    remembered: np.ndarray | None = None
 
 
 class Pilot:
@@ -106,7 +105,7 @@ class Pilot:
             confidence=seg.confidence,
             config=self.config,
         )
-        frame_hazard, remembered = est.hazard, None
+        frame_hazard = est.hazard
         if self.memory is not None:
             if yaw_rate_rps is None:
                 raise ValueError(
@@ -115,7 +114,6 @@ class Pilot:
                 )
             hazard = self.memory.update(frame_hazard, speed_mps, yaw_rate_rps, self.config)
             est = dataclasses.replace(est, hazard=hazard)
-            remembered = self.memory.remembered_m()
         self.hazard_latch_speed_mps = corridor_speed if est.hazard.detected else None
         decision = self.controller.decide(est, speed_mps)
         return PilotStep(
@@ -124,5 +122,4 @@ class Pilot:
             estimate=est,
             decision=decision,
             frame_hazard=frame_hazard,
-            remembered=remembered,
         )

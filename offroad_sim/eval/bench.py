@@ -46,28 +46,17 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
     and controller per step."""
     import gymnasium as gym
 
-    from offroad_sim.control.pilot import Pilot
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import hazard_memory_config, make_segmenter
+    from offroad_sim.eval.episode import make_pilot, pilot_step
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
     try:
         obs, info = env.reset(seed=seed)
-        pilot = Pilot(
-            make_segmenter(perception, env),
-            env.unwrapped.camera,
-            memory=hazard_memory_config(),
-            dt_s=env.unwrapped.control_dt,
-        )
+        pilot = make_pilot(env, perception)
         times = []
         for _ in tqdm(range(steps), desc=f"closed loop ({perception})", unit="step"):
             t0 = time.perf_counter()
-            action = pilot.step(
-                obs["rgb"],
-                info["speed_mps"],
-                depth=env.unwrapped.frame.depth,
-                yaw_rate_rps=float(obs["state"][1]),
-            ).action
+            action = pilot_step(pilot, env, obs, info).action
             obs, _, terminated, truncated, info = env.step(action)
             times.append(time.perf_counter() - t0)
             if terminated or truncated:

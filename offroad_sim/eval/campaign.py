@@ -8,7 +8,13 @@ from typing import Any
 
 from tqdm import tqdm
 
-from offroad_sim.eval.episode import hazard_memory_config, pilot_config, run_episode, summarize
+from offroad_sim.eval.episode import (
+    hazard_memory_config,
+    pilot_config,
+    pilot_settings,
+    run_episode,
+    summarize,
+)
 from offroad_sim.io import write_json
 
 
@@ -26,9 +32,8 @@ def run_campaign(
     ``hazard_min_confidence``, ``hazard_memory_frames``: see :func:`offroad_sim.eval.episode.run_episode`.
     """
     seeds = list(seeds)
-    # Both are checked before the first drive.
-    gate = pilot_config(hazard_min_confidence).hazard_min_confidence
-    memory = hazard_memory_config(hazard_memory_frames)
+    # Checked before the first drive.
+    settings = pilot_settings(pilot_config(hazard_min_confidence), hazard_memory_config(hazard_memory_frames))
     scores = []
     for seed in tqdm(seeds, desc=f"{scenario} ({perception})", unit="episode"):
         rec = run_episode(
@@ -44,8 +49,7 @@ def run_campaign(
         "summary": {
             "scenario": scenario,
             "perception": perception,
-            "hazard_min_confidence": gate,
-            "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
+            **settings,
             "seeds": seeds,
             **summarize(scores),
         },

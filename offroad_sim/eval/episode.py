@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig, hazard_cells
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
@@ -22,6 +22,7 @@ from offroad_sim.eval.plots import overlay, world_map
 from offroad_sim.io import atomic_write, save_figure, write_json
 from offroad_sim.perception.segmenter import OracleSegmenter, Segmenter
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
+from offroad_sim.traversability.hazard import clustered_cells
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
 
 PANEL_PX = 256  # camera panel size in the video [px]
@@ -84,11 +85,51 @@ def hazard_memory_config(frames: int | None = None) -> HazardMemoryConfig | None
     )
 
 
-def _ground_panel(step: PilotStep, config: TraversabilityConfig) -> np.ndarray:
+def pilot_settings(config: TraversabilityConfig, memory: HazardMemoryConfig | None) -> dict[str, Any]:
+    """The pilot settings recorded in scores and campaign summaries."""
+    return {
+        "hazard_min_confidence": config.hazard_min_confidence,
+        "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
+    }
+
+
+def make_pilot(
+    env: gym.Env,
+    perception: str = "oracle",
+    config: TraversabilityConfig = DEFAULT_CONFIG,
+    memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+) -> Pilot:
+    """The pilot for a ``TrailNav`` env: its segmenter (see :func:`make_segmenter`), camera and frame rate."""
+    return Pilot(
+        make_segmenter(perception, env),
+        env.unwrapped.camera,
+        config=config,
+        memory=memory,
+        dt_s=env.unwrapped.control_dt,
+    )
+
+
+def pilot_step(pilot: Pilot, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> PilotStep:
+    """One pilot step on a ``TrailNav`` dict observation: RGB, measured speed and yaw rate, exact depth."""
+    return pilot.step(
+        obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth, yaw_rate_rps=float(obs["state"][1])
+    )
+
+
+def _paint_cells(panel: np.ndarray, rows: np.ndarray, cols: np.ndarray, side: int, colour) -> None:
+    """Fills ``side`` x ``side`` pixel squares with top-left corners (rows, cols), clipped to the panel."""
+    r = (rows[:, None, None] + np.arange(side)[None, :, None]).clip(0, panel.shape[0] - 1)
+    c = (cols[:, None, None] + np.arange(side)[None, None, :]).clip(0, panel.shape[1] - 1)
+    panel[r, c] = colour
+
+
+def _ground_panel(
+    step: PilotStep, config: TraversabilityConfig, memory: HazardMemory | None = None
+) -> np.ndarray:
     """Top-down view of the pilot's ground grid, forward = up, rear axle at the bottom centre.
 
     Grey: ground seen traversable this frame; orange: this frame's hazard clusters; dark red /
-    red: remembered hazard cells before / after confirmation; white: the stopping corridor.
+    red: the memory's hazard cells before / after confirmation; white: the stopping corridor.
     """
     grid = step.frame_hazard.grid
     x_min, x_max, y_min, y_max = grid.extent_m
@@ -100,16 +141,16 @@ def _ground_panel(step: PilotStep, config: TraversabilityConfig) -> np.ndarray:
         return ((y_max - y) * scale).astype(int), ((x_max - x) * scale).astype(int)
 
     cell = max(1, int(round(grid.cell_m * scale)))
-    ix, iy = np.nonzero(grid.traversable > 0)
-    cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)
-    for r, c in zip(rows, cols, strict=True):
-        panel[r : r + cell, c : c + cell] = (90, 90, 90)
-    ix, iy = np.nonzero(hazard_cells(grid, config))
-    cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)
-    for r, c in zip(rows, cols, strict=True):
-        panel[r : r + cell, c : c + cell] = (255, 150, 0)
-    if step.remembered is not None and len(step.remembered):
-        x, y, _, confirmed = step.remembered.T
+    for mask, colour in (
+        (grid.traversable > 0, (90, 90, 90)),
+        (clustered_cells(grid.non_traversable, config), (255, 150, 0)),
+    ):
+        ix, iy = np.nonzero(mask)
+        cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)
+        _paint_cells(panel, rows, cols, cell, colour)
+    remembered = np.zeros((0, 4)) if memory is None else memory.remembered_m()
+    if len(remembered):
+        x, y, _, confirmed = remembered.T
         cols, rows = to_px(x, y)
         for r, c, ok in zip(rows, cols, confirmed, strict=True):
             cv2.circle(panel, (int(c), int(r)), 2, (255, 30, 30) if ok else (120, 20, 20), -1)
@@ -129,6 +170,7 @@ def _annotate(
     info: dict[str, Any],
     chase: np.ndarray | None,
     config: TraversabilityConfig = DEFAULT_CONFIG,
+    memory: HazardMemory | None = None,
 ) -> np.ndarray:
     """Video frame: camera with label overlay, fitted path, heading arrow, brake lamp; the pilot's
     ground grid and hazard memory; chase view."""
@@ -155,7 +197,7 @@ def _annotate(
     cv2.putText(
         panel, text, (6, PANEL_PX - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA
     )
-    panels = [panel, _ground_panel(step, config)]
+    panels = [panel, _ground_panel(step, config, memory)]
     if chase is not None:
         panels.append(cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX)))
     return np.concatenate(panels, axis=1)
@@ -194,13 +236,7 @@ def run_episode(
     )
     try:
         obs, info = env.reset(seed=seed)
-        pilot = Pilot(
-            make_segmenter(perception, env),
-            env.unwrapped.camera,
-            config=config,
-            memory=memory,
-            dt_s=env.unwrapped.control_dt,
-        )
+        pilot = make_pilot(env, perception, config, memory)
         limit = max_steps or env.spec.max_episode_steps
         trajectory, events, frames = [(info["x"], info["y"])], [], []
         bar = tqdm(
@@ -213,12 +249,7 @@ def run_episode(
         )
         steps = 0
         while True:
-            step = pilot.step(
-                obs["rgb"],
-                info["speed_mps"],
-                depth=env.unwrapped.frame.depth,
-                yaw_rate_rps=float(obs["state"][1]),
-            )
+            step = pilot_step(pilot, env, obs, info)
             rgb = obs["rgb"]
             obs, _, terminated, truncated, info = env.step(step.action)
             steps += 1
@@ -229,7 +260,7 @@ def run_episode(
             trajectory.append((info["x"], info["y"]))
             events.extend(info["events"])
             if video:
-                frames.append(_annotate(step, rgb, info, env.render(), config))
+                frames.append(_annotate(step, rgb, info, env.render(), config, pilot.memory))
             if terminated or truncated or steps >= limit:
                 break
         bar.close()
@@ -241,8 +272,7 @@ def run_episode(
             "scenario": scenario,
             "seed": seed,
             "perception": perception,
-            "hazard_min_confidence": config.hazard_min_confidence,
-            "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
+            **pilot_settings(config, memory),
             "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
         }
         return EpisodeRecord(

@@ -11,7 +11,15 @@ from gymnasium.envs.registration import WrapperSpec
 from offroad_sim.envs import ENV_ID, MAX_EPISODE_STEPS, TraversalScore
 
 __version__ = "0.1.0"
-__all__ = ["ENV_ID", "TraversalScore", "__version__"]
+__all__ = ["ENV_ID", "TraversalScore", "__version__", "policy_kwargs"]
+
+
+def policy_kwargs(**options):
+    """SB3 ``policy_kwargs`` for label-map observations (see :mod:`offroad_sim.learn.features`)."""
+    from offroad_sim.learn.features import policy_kwargs as make
+
+    return make(**options)
+
 
 if ENV_ID not in gym.registry:
     gym.register(

@@ -9,6 +9,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from offroad_sim.errors import InputError
 from offroad_sim.world.scenario import SHADOW_MODES
@@ -175,10 +176,30 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.bench import run_benchmark
+    from offroad_sim.eval import bench
 
-    result = run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
-    print(json.dumps(result["summary"], indent=2))
+    before = None
+    if args.compare:
+        try:
+            before = json.loads(Path(args.compare).read_text())
+            before["summary"]  # noqa: B018 (a bench JSON has one)
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise InputError(f"--compare: {args.compare} is not a readable bench JSON ({err})") from None
+    if args.soak:
+        result = bench.soak(args.soak_steps, out=args.out)
+        print(
+            json.dumps(
+                {k: {m: v for m, v in r.items() if m != "rss_mb"} for k, r in result.items()}, indent=2
+            )
+        )
+        return 0
+    result = bench.run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
+    print(json.dumps({k: v for k, v in result["summary"].items() if k != "targets"}, indent=2))
+    for t in result["summary"]["targets"]:
+        state = "n/a" if t["met"] is None else "met" if t["met"] else "MISSED"
+        print(f"target {t['metric']} {t['target']}: {t['measured']} ({state})")
+    if before is not None:
+        print(bench.format_comparison(bench.compare(before, result)))
     return 0
 
 
@@ -221,6 +242,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _camera_px(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not 16 <= value <= 1024:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..1024, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="offroad-sim",
@@ -254,9 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_pilot_arguments(p)
     p.add_argument(
         "--camera-px",
-        type=int,
+        type=_camera_px,
         default=128,
-        choices=range(16, 1025),
         metavar="16..1024",
         help="forward camera size [px]",
     )
@@ -353,11 +383,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=_positive_int, default=2)
     p.set_defaults(func=_cmd_study, extra_input_errors=(ValueError, FileNotFoundError))
 
-    p = sub.add_parser("bench", help="measure physics and rendering speed; print and write JSON")
+    p = sub.add_parser(
+        "bench", help="measure env, closed-loop, render, segmenter and PPO speed; print and write JSON"
+    )
     p.add_argument("--scenario", default="trail_easy")
     p.add_argument("--repeats", type=_positive_int, default=30, help="frames timed per configuration")
     p.add_argument("--out", default="bench.json", help="JSON output path")
-    p.add_argument("--quick", action="store_true", help="fewer configurations and repeats (smoke test)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer configurations and repeats, no PPO or trail_long (smoke test)",
+    )
+    p.add_argument(
+        "--compare",
+        metavar="BEFORE.json",
+        default=None,
+        help="an earlier bench JSON: print before/after gains, raw and relative to the reference workload",
+    )
+    p.add_argument(
+        "--soak",
+        action="store_true",
+        help="memory soak instead: closed-loop steps with resets, then trail_long",
+    )
+    p.add_argument("--soak-steps", type=_positive_int, default=10_000, help="closed-loop steps of the soak")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -178,10 +178,47 @@ def test_quick_bench_writes_every_measurement(tmp_path, capsys):
     result = json.loads(out.read_text())
     assert result["physics"]["steps_per_s"] > 0
     assert [(r["size_px"], r["shadows"]) for r in result["render"]] == [(128, "baked")]
-    assert 0 < result["render"][0]["rgb_ms"] <= result["render"][0]["rgb_depth_labels_ms"] * 1.5
+    row = result["render"][0]
+    assert 0 < row["labels_ms"] and 0 < row["rgb_ms"] <= row["rgb_depth_labels_ms"] * 1.5
     assert result["segmenter"]["predict_ms_median"] > 0
     assert result["segmenter"]["checkpoint"].endswith("default")
     for key in ("closed_loop", "closed_loop_default"):
         assert result[key]["steps"] == 30 and result[key]["steps_per_s_median"] > 0
     assert result["closed_loop_default"]["perception"] == "default"
-    assert "segmenter_default_128px_ms" in json.loads(capsys.readouterr().out)
+    assert result["env_labels_64px"]["steps_per_s_median"] > 0 and result["env_dict_128px"]["px"] == 128
+    assert result["reference"]["numpy_ms"] > 0
+    assert result["ppo"] is None and result["long_world"] is None  # left out of --quick
+    summary = result["summary"]
+    assert {t["metric"] for t in summary["targets"]} >= {"closed_loop_oracle_128px_steps_per_s"}
+    printed = capsys.readouterr().out
+    assert (
+        "segmenter_default_128px_ms" in printed and "target closed_loop_oracle_128px_steps_per_s" in printed
+    )
+
+    # --compare: the same run as its own baseline gains exactly 1x on every metric.
+    again = tmp_path / "again.json"
+    assert main(["bench", "--quick", "--out", str(again), "--compare", str(out)]) == 0
+    assert "gain/ref" in capsys.readouterr().out
+    from offroad_sim.eval.bench import compare
+
+    table = compare(result, result)
+    assert table["rows"] and all(r["speedup"] == 1.0 for r in table["rows"])
+    assert all(r["speedup_vs_reference"] == 1.0 for r in table["rows"])
+
+
+def test_bench_compare_rejects_a_file_that_is_not_a_bench_json(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    assert main(["bench", "--quick", "--compare", str(bad), "--out", str(tmp_path / "b.json")]) == 2
+    assert "--compare" in capsys.readouterr().err
+    assert not (tmp_path / "b.json").exists()
+
+
+def test_camera_px_error_names_the_range(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        main(["drive", "--camera-px", "5", "--out", "x"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "16..1024" in err and "17" not in err.replace("16..1024", "")

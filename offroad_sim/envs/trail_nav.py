@@ -5,7 +5,8 @@ throttle_brake brakes), applied for one control period (10 Hz by default).
 
 Observations (``obs_type``):
     * ``rgb``: forward camera, ``(H, W, 3)`` uint8.
-    * ``labels``: ground-truth YCOR class ids of the forward camera, ``(H, W, 1)`` uint8 (values 0..7).
+    * ``labels``: ground-truth YCOR class ids of the forward camera, ``(H, W, 1)`` uint8 (values 0..7);
+      no colour image is rendered (``env.unwrapped.frame.rgb`` is None), which halves the render cost.
     * ``dict``: ``{"rgb", "labels", "depth_dm", "state"}``: ``depth_dm`` is planar depth in decimetres,
       ``(H, W, 1)`` uint8, saturating at 25.5 m (uint8 keeps every image key a CNN-ready image space);
       state = ``[speed m/s, yaw rate rad/s, pitch rad, roll rad, last steer, last throttle_brake]``.
@@ -146,7 +147,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._prev_speed = state.speed_mps
         self._prev_yaw = state.yaw
         self._was_blocked = False
-        self.frame = self.sim.render_front()
+        self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
         info = self._info(state, collision=False, blocked=False, braking=False)
         self._prev_hazard = info["hazard_ahead"]
         return self._observation(state, 0.0), info
@@ -170,7 +171,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._prev_speed, self._prev_yaw = state.speed_mps, state.yaw
         braking, onset = self._detector.update(float(action[1]), decel, impact=collision)
         blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
-        self.frame = self.sim.render_front()
+        self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
         info = self._info(state, collision=collision, blocked=blocked, braking=braking)
 
         s = info["_s"]

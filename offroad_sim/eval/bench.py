@@ -1,15 +1,20 @@
-"""Speed benchmark: physics steps per second, milliseconds per rendered frame and per segmented frame.
+"""Speed benchmark: env steps, closed loops, rendering, segmentation, PPO training and long worlds.
 
-Timings are medians over repeated runs, measured in one process; ``offroad-sim bench`` prints
-them and writes JSON. Targets belong here, never in tests (shared machines are noisy).
+Every number is a median over repeated runs in one process; ``offroad-sim bench`` prints them and
+writes JSON. The same run times a fixed *reference workload* (Gymnasium's CarRacing-v3 when Box2D
+is installed, else a fixed numpy workload), so that two runs on a noisy machine can be compared by
+their ratios to it (``--compare BEFORE.json``). Targets belong here, never in tests.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -17,14 +22,27 @@ from tqdm import tqdm
 
 from offroad_sim.io import write_json
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
-from offroad_sim.world import generate_world
+from offroad_sim.world import Pose2, generate_world
 
 SIZES = (64, 128, 256)
 SHADOWS = ("baked", "realtime", "off")
+CARRACING_ID = "CarRacing-v3"
+
+# Targets (issue 12), checked in the summary: (key, comparison, value, unit).
+TARGETS = (
+    ("env_labels_64px_steps_per_s", ">=", "1.5 x CarRacing-v3", "steps/s"),
+    ("closed_loop_oracle_128px_steps_per_s", ">=", 120.0, "steps/s"),
+    ("closed_loop_default_128px_steps_per_s", ">=", 60.0, "steps/s"),
+    ("segmenter_default_128px_ms", "<=", 7.0, "ms"),
+    ("ppo_2envs_64px_env_steps_per_s", ">=", 200.0, "steps/s"),
+    ("trail_long_frame_cost_ratio", "<=", 1.25, "x trail_easy"),
+)
+# Summary keys where a smaller number is better (the others: larger is better).
+LOWER_IS_BETTER = ("_ms", "_ratio", "_mb")
 
 
-def _median_ms(fn, repeats: int) -> float:
-    for _ in range(3):
+def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
         fn()
     times = []
     for _ in range(repeats):
@@ -34,11 +52,69 @@ def _median_ms(fn, repeats: int) -> float:
     return float(np.median(times) * 1e3)
 
 
-def _drive_ahead(sim: Simulation) -> None:
-    """Puts the vehicle 20 m along the trail so the camera looks at a typical view."""
-    from offroad_sim.world import Pose2
+# --------------------------------------------------------------------------- reference workloads
 
-    sim.reset(Pose2(*sim.world.trail.point_at(20.0)))
+
+def carracing_steps_per_s(steps: int = 300) -> float | None:
+    """Median steps/s of Gymnasium's CarRacing-v3 (96 x 96 RGB), or None without Box2D/pygame."""
+    import gymnasium as gym
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    try:
+        env = gym.make(CARRACING_ID)
+    except Exception:  # gymnasium.error.DependencyNotInstalled and import errors of Box2D/pygame
+        return None
+    try:
+        env.reset(seed=0)
+        action = np.array([0.0, 0.5, 0.0], dtype=np.float32)
+        times = []
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            times.append(time.perf_counter() - t0)
+            if terminated or truncated:
+                env.reset(seed=0)
+    finally:
+        env.close()
+    return float(1.0 / np.median(times[10:]))
+
+
+def numpy_reference_ms(repeats: int = 30) -> float:
+    """Median ms of a fixed numpy workload (256 x 256 float64 matrix product and 2-D FFT)."""
+    a = np.random.default_rng(0).standard_normal((256, 256))
+    return _median_ms(lambda: np.fft.fft2(a @ a), repeats)
+
+
+# --------------------------------------------------------------------------- env and closed loops
+
+
+def env_steps_per_s(obs_type: str, px: int, steps: int = 300, scenario: str = "trail_easy") -> dict:
+    """Median env steps/s of ``TrailNav-v0`` with a fixed, gently weaving throttle."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+
+    env = gym.make(ENV_ID, scenario=scenario, obs_type=obs_type, camera_width=px, camera_height=px)
+    try:
+        env.reset(seed=0)
+        times = []
+        for k in range(steps + 5):
+            action = np.array([0.3 * math.sin(k / 10.0), 0.5], dtype=np.float32)
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            times.append(time.perf_counter() - t0)
+            if terminated or truncated:
+                env.reset(seed=0)
+    finally:
+        env.close()
+    med = float(np.median(times[5:]))
+    return {
+        "obs_type": obs_type,
+        "px": px,
+        "steps": steps,
+        "step_ms_median": med * 1e3,
+        "steps_per_s_median": 1 / med,
+    }
 
 
 def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, perception: str = "oracle") -> dict:
@@ -54,7 +130,7 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
         obs, info = env.reset(seed=seed)
         pilot = make_pilot(env, perception)
         times = []
-        for _ in tqdm(range(steps), desc=f"closed loop ({perception})", unit="step"):
+        for _ in tqdm(range(steps), desc=f"closed loop ({perception})", unit="step", leave=False):
             t0 = time.perf_counter()
             action = pilot_step(pilot, env, obs, info).action
             obs, _, terminated, truncated, info = env.step(action)
@@ -69,9 +145,89 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
         "perception": perception,
         "steps": steps,
         "step_ms_median": med * 1e3,
-        "steps_per_s_median": 1.0 / med,
-        "target_steps_per_s": 50.0,
+        "steps_per_s_median": 1 / med,
     }
+
+
+# --------------------------------------------------------------------------- long worlds
+
+
+def frame_cost_along(
+    scenario: str, seed: int = 0, px: int = 128, points: int = 12, repeats: int = 10
+) -> dict:
+    """Median ms of a full frame (RGB, depth, labels) at ``points`` places spread along the whole
+    trail, and the model's geom count."""
+    world = generate_world(scenario, seed)
+    sim = Simulation(world, camera_spec_for(world, px, px))
+    try:
+        ms = []
+        for s in np.linspace(5.0, world.trail.length_m - 10.0, points):
+            sim.reset(Pose2(*world.trail.point_at(float(s))))
+            ms.append(_median_ms(sim.render_front, repeats, warmup=2))
+        return {"scenario": scenario, "frame_ms_median": float(np.median(ms)), "ngeom": int(sim.model.ngeom)}
+    finally:
+        sim.close()
+
+
+# --------------------------------------------------------------------------- PPO
+
+
+def ppo_env_steps_per_s(n_envs: int = 2, px: int = 64, timesteps: int = 2048) -> dict:
+    """SB3 PPO on ``labels`` observations in ``n_envs`` SubprocVecEnv workers (spawn): env steps per
+    second of ``learn`` including rollouts and updates, with the one-hot class-id extractor."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.learn import policy_kwargs
+
+    n_steps = 256
+    config = {"n_steps": n_steps, "batch_size": 128, "n_epochs": 4, "learning_rate": 3e-4}
+    with _env_var("LP_NUM_THREADS", "1"):  # one llvmpipe thread per worker: the workers share the cores
+        venv = make_vec_env(
+            lambda: gym.make(ENV_ID, obs_type="labels", camera_width=px, camera_height=px),
+            n_envs=n_envs,
+            seed=0,
+            vec_env_cls=SubprocVecEnv,
+            vec_env_kwargs={"start_method": "spawn"},
+        )
+    try:
+        model = PPO(
+            "CnnPolicy", venv, policy_kwargs=policy_kwargs(), seed=0, verbose=0, device="cpu", **config
+        )
+        model.learn(n_steps * n_envs)  # warm-up: worker start, first resets, first update
+        t0 = time.perf_counter()
+        model.learn(timesteps, reset_num_timesteps=False)
+        wall = time.perf_counter() - t0
+    finally:
+        venv.close()
+    return {
+        "n_envs": n_envs,
+        "px": px,
+        "timesteps": timesteps,
+        "config": config,
+        "torch_threads": torch.get_num_threads(),
+        "wall_s": wall,
+        "env_steps_per_s": timesteps / wall,
+    }
+
+
+@contextlib.contextmanager
+def _env_var(name: str, value: str):
+    old = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = old
+
+
+# --------------------------------------------------------------------------- the benchmark
 
 
 def run_benchmark(
@@ -82,11 +238,18 @@ def run_benchmark(
     out: str | Path | None = None,
     quick: bool = False,
 ) -> dict:
-    """Measures and returns ``{"config", "physics", "render", "summary"}``; writes JSON to ``out``."""
+    """Measures everything and returns ``{"config", "reference", ..., "summary"}``; writes JSON to ``out``.
+
+    ``quick`` measures one render configuration with few repeats and leaves out PPO and trail_long.
+    """
     sizes = (128,) if quick else SIZES
     shadows = ("baked",) if quick else SHADOWS
     repeats = min(repeats, 5) if quick else repeats
+    steps = 30 if quick else 200
     world = generate_world(scenario, seed)
+
+    reference = {"carracing_v3_steps_per_s": carracing_steps_per_s(60 if quick else 300)}
+    reference["numpy_ms"] = numpy_reference_ms(repeats)
 
     sim = Simulation(world, camera_spec_for(world, 128, 128))
     try:
@@ -104,63 +267,228 @@ def run_benchmark(
     rows = []
     frame = None  # the 128 px baked-shadow view, segmented below
     jobs = [(s, sh) for sh in shadows for s in sizes]
-    for size, mode in tqdm(jobs, desc="render configurations", unit="cfg"):
+    for size, mode in tqdm(jobs, desc="render configurations", unit="cfg", leave=False):
         sim = Simulation(world, camera_spec_for(world, size, size), shadows=mode)
         try:
-            _drive_ahead(sim)
+            sim.reset(Pose2(*world.trail.point_at(20.0)))
             rgb = _median_ms(lambda sim=sim: sim.render_front(depth=False, labels=False), repeats)
+            labels = _median_ms(lambda sim=sim: sim.render_front(rgb=False), repeats)
             full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
             if (size, mode) == (128, "baked"):
                 frame = sim.render_front(depth=False, labels=False).rgb
         finally:
             sim.close()
-        rows.append({"size_px": size, "shadows": mode, "rgb_ms": rgb, "rgb_depth_labels_ms": full})
+        rows.append(
+            {
+                "size_px": size,
+                "shadows": mode,
+                "rgb_ms": rgb,
+                "labels_ms": labels,
+                "rgb_depth_labels_ms": full,
+            }
+        )
 
     from offroad_sim.perception.inference import load_segmenter
 
     segmenter = load_segmenter("default")
     segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
 
-    loop = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200)
-    loop_default = closed_loop_steps_per_s(scenario, seed, steps=30 if quick else 200, perception="default")
+    env_labels = env_steps_per_s("labels", 64, steps=60 if quick else 300)
+    env_dict = env_steps_per_s("dict", 128, steps=60 if quick else 300)
+    loop = closed_loop_steps_per_s(scenario, seed, steps=steps)
+    loop_default = closed_loop_steps_per_s(scenario, seed, steps=steps, perception="default")
+    if quick:
+        long_world = ppo = None
+    else:
+        long_world = {
+            "trail_easy": frame_cost_along("trail_easy"),
+            "trail_long": frame_cost_along("trail_long"),
+        }
+        easy_ms, long_ms = (long_world[k]["frame_ms_median"] for k in ("trail_easy", "trail_long"))
+        long_world["ratio"] = None if long_ms is None else long_ms / easy_ms
+        ppo = ppo_env_steps_per_s()
 
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
+    carracing = reference["carracing_v3_steps_per_s"]
+    summary = {
+        "carracing_v3_steps_per_s": None if carracing is None else round(carracing, 1),
+        "env_labels_64px_steps_per_s": round(env_labels["steps_per_s_median"], 1),
+        "env_dict_128px_steps_per_s": round(env_dict["steps_per_s_median"], 1),
+        "closed_loop_oracle_128px_steps_per_s": round(loop["steps_per_s_median"], 1),
+        "closed_loop_default_128px_steps_per_s": round(loop_default["steps_per_s_median"], 1),
+        "segmenter_default_128px_ms": round(segment_ms, 2),
+        "rgb_depth_labels_128px_ms": round(key["rgb_depth_labels_ms"], 2),
+        "labels_128px_ms": round(key["labels_ms"], 2),
+        "physics_steps_per_s": round(physics_sps, 1),
+        "ppo_2envs_64px_env_steps_per_s": None if ppo is None else round(ppo["env_steps_per_s"], 1),
+        "trail_long_frame_cost_ratio": None
+        if long_world is None or long_world["ratio"] is None
+        else round(long_world["ratio"], 3),
+    }
+    summary["targets"] = _check_targets(summary)
+    summary["table"] = [
+        f"{r['size_px']:>4d}px shadows={r['shadows']:<8s} rgb {r['rgb_ms']:6.2f} ms  labels {r['labels_ms']:6.2f} ms"
+        f"  rgb+depth+labels {r['rgb_depth_labels_ms']:6.2f} ms"
+        for r in rows
+    ]
     result = {
         "config": {
             "scenario": scenario,
             "seed": seed,
             "repeats": repeats,
+            "quick": quick,
             "machine": platform.machine(),
             "cpus": os.cpu_count(),
             "mujoco_gl": os.environ.get("MUJOCO_GL"),
             "physics_dt_s": 0.005,
         },
+        "reference": reference,
         "physics": {"steps_per_s": physics_sps, "realtime_factor": physics_sps * 0.005},
         "render": rows,
         "segmenter": {
             "checkpoint": str(segmenter.path),
+            "runtime": getattr(segmenter, "runtime", "torch"),
             "frame_px": 128,
             "threads": torch.get_num_threads(),
             "predict_ms_median": segment_ms,
-            "target_ms": 15.0,
         },
+        "env_labels_64px": env_labels,
+        "env_dict_128px": env_dict,
         "closed_loop": loop,
         "closed_loop_default": loop_default,
-        "summary": {
-            "closed_loop_oracle_steps_per_s_128px": round(loop["steps_per_s_median"], 1),
-            "closed_loop_default_model_steps_per_s_128px": round(loop_default["steps_per_s_median"], 1),
-            "segmenter_default_128px_ms": round(segment_ms, 2),
-            "segmenter_meets_target": segment_ms <= 15.0,
-            "physics_steps_per_s": round(physics_sps, 1),
-            "rgb_depth_labels_128px_baked_shadows_ms": round(key["rgb_depth_labels_ms"], 2),
-            "target_ms": 15.0,
-            "meets_target": key["rgb_depth_labels_ms"] <= 15.0,
-            "table": [
-                f"{r['size_px']:>4d}px shadows={r['shadows']:<8s} rgb {r['rgb_ms']:6.2f} ms  rgb+depth+labels {r['rgb_depth_labels_ms']:6.2f} ms"
-                for r in rows
-            ],
-        },
+        "long_world": long_world,
+        "ppo": ppo,
+        "summary": summary,
     }
+    if out is not None:
+        write_json(out, result)
+    return result
+
+
+def _check_targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each target with the measured value and whether it is met (None where not measured)."""
+    rows = []
+    for key, op, value, unit in TARGETS:
+        if isinstance(value, str):  # relative to CarRacing-v3 in the same run
+            ref = summary["carracing_v3_steps_per_s"]
+            value = None if ref is None else round(1.5 * ref, 1)
+        measured = summary.get(key)
+        met = None
+        if measured is not None and value is not None:
+            met = measured >= value if op == ">=" else measured <= value
+        rows.append({"metric": key, "target": f"{op} {value} {unit}", "measured": measured, "met": met})
+    return rows
+
+
+# --------------------------------------------------------------------------- before/after
+
+
+def reference_ms(result: dict[str, Any]) -> float | None:
+    """The run's reference workload in ms: a CarRacing-v3 step if measured, else the numpy workload."""
+    ref = result.get("reference") or {}
+    if ref.get("carracing_v3_steps_per_s"):
+        return 1000.0 / ref["carracing_v3_steps_per_s"]
+    return ref.get("numpy_ms")
+
+
+def compare(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """Before/after table of the summary metrics both runs have.
+
+    ``speedup`` is the raw gain (>1 better); ``speedup_vs_reference`` divides it by how much faster
+    the reference workload ran in the after run, so machine load that slows both runs alike cancels.
+    """
+    ref_before, ref_after = reference_ms(before), reference_ms(after)
+    machine = None if not (ref_before and ref_after) else ref_before / ref_after  # >1: after ran faster
+    rows = []
+    for key, new in after["summary"].items():
+        old = before.get("summary", {}).get(key)
+        if not isinstance(new, (int, float)) or not isinstance(old, (int, float)) or not old or not new:
+            continue
+        lower = key.endswith(LOWER_IS_BETTER)
+        gain = old / new if lower else new / old
+        rows.append(
+            {
+                "metric": key,
+                "before": old,
+                "after": new,
+                "speedup": round(gain, 3),
+                "speedup_vs_reference": None if machine is None else round(gain / machine, 3),
+            }
+        )
+    return {"reference_before_ms": ref_before, "reference_after_ms": ref_after, "rows": rows}
+
+
+def format_comparison(table: dict[str, Any]) -> str:
+    """The comparison as a fixed-width text table."""
+    lines = [
+        f"reference workload: before {table['reference_before_ms']} ms, after {table['reference_after_ms']} ms",
+        f"{'metric':42s} {'before':>10s} {'after':>10s} {'gain':>7s} {'gain/ref':>9s}",
+    ]
+    for r in table["rows"]:
+        norm = "-" if r["speedup_vs_reference"] is None else f"{r['speedup_vs_reference']:.2f}x"
+        lines.append(f"{r['metric']:42s} {r['before']:>10} {r['after']:>10} {r['speedup']:>6.2f}x {norm:>9s}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- soak
+
+
+def rss_mb() -> float:
+    """Resident set size of this process [MB] (Linux /proc; psutil elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        import psutil
+
+        return psutil.Process().memory_info().rss / 2**20
+
+
+def soak(steps: int = 10_000, *, long_drive: bool = True, out: str | Path | None = None) -> dict:
+    """Memory over a long run: ``steps`` closed-loop steps with the oracle pilot on ``trail_easy``
+    (a new world every episode), then one full ``trail_long`` drive; RSS sampled as it goes."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.eval.episode import make_pilot, pilot_step
+
+    def drive(scenario: str, seeds, budget: int, every: int, label: str) -> dict:
+        env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
+        samples, done, resets = [], 0, 0
+        bar = tqdm(total=budget, desc=f"soak {label}", unit="step", mininterval=1.0)
+        try:
+            for seed in seeds:
+                obs, info = env.reset(seed=seed)
+                resets += 1
+                pilot = make_pilot(env, "oracle")
+                while done < budget:
+                    obs, _, terminated, truncated, info = env.step(pilot_step(pilot, env, obs, info).action)
+                    done += 1
+                    bar.update(1)
+                    if done % every == 0:
+                        samples.append((done, rss_mb()))
+                    if terminated or truncated:
+                        break
+                if done >= budget:
+                    break
+        finally:
+            bar.close()
+            env.close()
+        rss = [r for _, r in samples]
+        return {
+            "scenario": scenario,
+            "steps": done,
+            "resets": resets,
+            "rss_mb": samples,
+            "rss_first_mb": rss[0] if rss else None,
+            "rss_last_mb": rss[-1] if rss else None,
+            "rss_growth_mb": (rss[-1] - rss[0]) if rss else None,
+            "rss_growth_second_half_mb": (rss[-1] - rss[len(rss) // 2]) if rss else None,
+        }
+
+    result = {"short_worlds": drive("trail_easy", range(10_000), steps, 250, "trail_easy")}
+    if long_drive:
+        result["trail_long"] = drive("trail_long", [0], 20_000, 100, "trail_long")
     if out is not None:
         write_json(out, result)
     return result

@@ -70,6 +70,7 @@ class Simulation:
         chase_size: (width, height) of the chase view [px].
         physics_dt: physics time step [s].
         cull: leave geoms outside the forward camera's view out of its render.
+        lod: draw far terrain tiles at coarser levels of detail (vertical error under half a pixel).
         texture: ground texture override (see ``build_model``).
         sun_colour: RGB tint of the sunlight.
     """
@@ -83,6 +84,7 @@ class Simulation:
         chase_size: tuple[int, int] = (320, 240),
         physics_dt: float = 0.005,
         cull: bool = True,
+        lod: bool = True,
         texture: np.ndarray | None = None,
         sun_colour: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> None:
@@ -107,7 +109,7 @@ class Simulation:
         self._is_obstacle[self.built.obstacle_geoms] = True
         self._is_vehicle = np.zeros(m.ngeom, dtype=bool)
         self._is_vehicle[self.built.vehicle_geoms] = True
-        self._cull = cull
+        self._cull, self._lod = cull, lod
         self._renderer: FrameRenderer | None = None
         self.command = np.zeros(2)
         self.reset()
@@ -198,12 +200,14 @@ class Simulation:
     @property
     def renderer(self) -> FrameRenderer:
         if self._renderer is None:
-            self._renderer = FrameRenderer(self.built, self.world, self.camera, cull=self._cull)
+            self._renderer = FrameRenderer(
+                self.built, self.world, self.camera, cull=self._cull, lod=self._lod
+            )
         return self._renderer
 
-    def render_front(self, *, depth: bool = True, labels: bool = True) -> Frame:
-        """The forward camera: RGB, depth [m] and ground-truth labels."""
-        return self.renderer.render_front(self.data, depth=depth, labels=labels)
+    def render_front(self, *, rgb: bool = True, depth: bool = True, labels: bool = True) -> Frame:
+        """The forward camera: RGB, depth [m] and ground-truth labels (each optional)."""
+        return self.renderer.render_front(self.data, rgb=rgb, depth=depth, labels=labels)
 
     def render_chase(self) -> np.ndarray:
         """The chase camera view (RGB uint8) for people."""

@@ -150,7 +150,7 @@ def _stamp_distance(
     Returns (distance, index of nearest point); inf and -1 beyond ``radius``.
     """
     dist = np.full(shape, np.inf)
-    idx = np.full(shape, -1, dtype=np.int64)
+    idx = np.full(shape, -1, dtype=np.int32)
     k = int(math.ceil(radius / h))
     rows, cols = shape
     for i, (px, py) in enumerate(points):

@@ -1,0 +1,111 @@
+"""A stable-baselines3 features extractor for class-id images (label maps), never scaled as brightness.
+
+SB3 treats a ``uint8`` image space as brightness: ``normalize_images=True`` divides it by 255, and its
+CNNs read the ids 0..7 as grey levels. Label maps are categorical, so this extractor turns each
+class id into a one-hot channel (``num_classes`` per stacked frame) and runs a small CNN; any other
+``Box`` keys of a ``Dict`` space (e.g. ``state``) are flattened and concatenated. Pass
+:func:`policy_kwargs` to the policy: it also switches SB3's division off (``normalize_images=False``),
+without which the ids would arrive as fractions of 1/255 and one-hot to class 0.
+
+Image keys are channel-first after SB3's ``VecTransposeImage`` (or ``VecFrameStack``): (K, H, W)
+with K stacked label maps; channel-last (H, W, K) with K <= 4 is accepted too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from offroad_sim.classes import NUM_CLASSES
+
+LABEL_KEY = "labels"
+
+
+def _label_layout(space: gym.spaces.Box) -> tuple[int, int, int, bool]:
+    """(frames, height, width, channel_first) of a label-map space."""
+    if len(space.shape) != 3:
+        raise ValueError(f"label maps must be 3-D (K, H, W) or (H, W, K), got shape {space.shape}")
+    a, b, c = space.shape
+    if c <= 4 and a > 4:  # (H, W, K)
+        return c, a, b, False
+    return a, b, c, True
+
+
+class _LabelCNN(nn.Module):
+    """One-hot class ids -> three strided convolutions -> flattened features."""
+
+    def __init__(self, frames: int, height: int, width: int, num_classes: int, channels: int) -> None:
+        super().__init__()
+        self.num_classes = num_classes
+        self.net = nn.Sequential(
+            nn.Conv2d(frames * num_classes, channels, kernel_size=4, stride=4),
+            nn.ReLU(),
+            nn.Conv2d(channels, 2 * channels, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(2 * channels, 2 * channels, kernel_size=3, stride=1, padding=1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            self.out_dim = int(self.net(torch.zeros(1, frames * num_classes, height, width)).shape[1])
+
+    def forward(self, ids: torch.Tensor) -> torch.Tensor:  # (B, K, H, W) class ids as floats
+        b, k, h, w = ids.shape
+        onehot = F.one_hot(ids.round().long().clamp_(0, self.num_classes - 1), self.num_classes)
+        return self.net(onehot.permute(0, 1, 4, 2, 3).reshape(b, k * self.num_classes, h, w).float())
+
+
+class ClassIdExtractor(BaseFeaturesExtractor):
+    """Features of a label map (``Box``) or of a ``Dict`` with a ``labels`` key and vector keys.
+
+    Args:
+        observation_space: a label-map ``Box`` (values are class ids) or a ``Dict`` holding one.
+        features_dim: size of the output features.
+        num_classes: number of class ids (8 YCOR classes).
+        channels: width of the first convolution.
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        features_dim: int = 128,
+        num_classes: int = NUM_CLASSES,
+        channels: int = 16,
+    ) -> None:
+        super().__init__(observation_space, features_dim)
+        if isinstance(observation_space, gym.spaces.Dict):
+            if LABEL_KEY not in observation_space.spaces:
+                raise ValueError(
+                    f"a Dict observation needs a {LABEL_KEY!r} key, got {list(observation_space)}"
+                )
+            label_space = observation_space[LABEL_KEY]
+            self._vector_keys = [k for k in observation_space.spaces if k != LABEL_KEY]
+            extra = sum(int(np.prod(observation_space[k].shape)) for k in self._vector_keys)
+        else:
+            label_space, self._vector_keys, extra = observation_space, [], 0
+        frames, height, width, self._channel_first = _label_layout(label_space)
+        self.cnn = _LabelCNN(frames, height, width, num_classes, channels)
+        self.head = nn.Sequential(nn.Linear(self.cnn.out_dim + extra, features_dim), nn.ReLU())
+
+    def forward(self, observations: Any) -> torch.Tensor:
+        ids = observations[LABEL_KEY] if isinstance(observations, dict) else observations
+        if not self._channel_first:
+            ids = ids.permute(0, 3, 1, 2)
+        parts = [self.cnn(ids)] + [observations[k].flatten(1).float() for k in self._vector_keys]
+        return self.head(torch.cat(parts, dim=1))
+
+
+def policy_kwargs(features_dim: int = 128, channels: int = 16, **extra: Any) -> dict[str, Any]:
+    """``policy_kwargs`` for SB3 policies on label maps: the one-hot extractor, no /255 scaling."""
+    return {
+        "features_extractor_class": ClassIdExtractor,
+        "features_extractor_kwargs": {"features_dim": features_dim, "channels": channels},
+        "normalize_images": False,
+        **extra,
+    }

@@ -164,3 +164,54 @@ def test_bad_keywords_are_clear_errors():
         TrailNavEnv(render_mode="human")
     with pytest.raises(ValueError, match="camera_width/camera_height"):
         TrailNavEnv(camera_width=4)
+
+
+def test_world_cache_gives_the_same_episode_as_a_fresh_build():
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+
+    def episode(env, seed):
+        obs, _ = env.reset(seed=seed)
+        frames = [obs]
+        for k in range(15):
+            obs, reward, *_ = env.step([0.2 * np.sin(k), 0.6])
+            frames.append(obs)
+        return np.stack(frames), reward
+
+    fresh = gym.make(ENV_ID, obs_type="labels", camera_width=32, camera_height=32)
+    cached = gym.make(ENV_ID, obs_type="labels", camera_width=32, camera_height=32, cached_worlds=2)
+    try:
+        want = episode(fresh, 4)
+        episode(cached, 4)
+        sim = cached.unwrapped.sim
+        episode(cached, 5)
+        got = episode(cached, 4)  # world 4 again, from the cache
+        assert cached.unwrapped.sim is sim
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1] == want[1]
+        episode(cached, 6)
+        episode(cached, 7)  # world 4 evicted (two kept): closed, rebuilt on demand
+        assert 4 not in cached.unwrapped._worlds and sim._renderer is None
+    finally:
+        fresh.close()
+        cached.close()
+
+
+def test_world_seeds_draw_from_the_training_range():
+    import gymnasium as gym
+    import pytest
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.errors import InputError
+
+    env = gym.make(ENV_ID, obs_type="labels", camera_width=16, camera_height=16, world_seeds="3:5")
+    try:
+        env.reset(seed=0)
+        seeds = {env.reset()[1]["world_seed"] for _ in range(6)}
+        assert seeds <= {3, 4} and len(seeds) == 2
+    finally:
+        env.close()
+    for bad in ("5:3", "a:b", (1,), -1):
+        with pytest.raises(InputError, match="world_seeds"):
+            gym.make(ENV_ID, world_seeds=bad)

@@ -51,6 +51,23 @@ STATE_LOW = np.array([-20.0, -10.0, -np.pi, -np.pi, -1.0, -1.0], dtype=np.float3
 STATE_HIGH = -STATE_LOW
 
 
+def _seed_range(value: str | tuple[int, int] | None) -> tuple[int, int] | None:
+    """(A, B) from ``"A:B"`` or a pair, with 0 <= A < B.
+
+    Raises:
+        InputError: anything else.
+    """
+    if value is None:
+        return None
+    try:
+        a, b = (int(v) for v in (value.split(":") if isinstance(value, str) else value))
+    except (TypeError, ValueError):
+        a = b = -1
+    if not 0 <= a < b:
+        raise InputError(f"world_seeds: expected 'A:B' or (A, B) with 0 <= A < B, got {value!r}")
+    return a, b
+
+
 class TrailNavEnv(gym.Env, EzPickle):
     """Drive along a procedural trail; ground-truth scoring info every step.
 
@@ -63,6 +80,11 @@ class TrailNavEnv(gym.Env, EzPickle):
         terminate_on_collision: end the episode at the first collision.
         shadows: override the scenario's shadow mode (``baked``, ``realtime``, ``off``).
         chase_width, chase_height: chase view size [px].
+        world_seeds: ``"A:B"`` or ``(A, B)``: ``reset()`` without a seed draws the world seed from
+            A..B-1 (a training set of worlds); default: any seed.
+        cached_worlds: keep the built simulations of this many recently driven worlds, so that
+            driving one again costs a vehicle reset instead of building the world (about 0.4 s);
+            0 keeps none. Frames, labels and scores are the same either way.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -79,10 +101,12 @@ class TrailNavEnv(gym.Env, EzPickle):
         shadows: str | None = None,
         chase_width: int = 320,
         chase_height: int = 240,
+        world_seeds: str | tuple[int, int] | None = None,
+        cached_worlds: int = 0,
     ) -> None:
         EzPickle.__init__(
             self, scenario, obs_type, camera_width, camera_height, render_mode, control_hz,
-            terminate_on_collision, shadows, chase_width, chase_height,
+            terminate_on_collision, shadows, chase_width, chase_height, world_seeds, cached_worlds,
         )  # fmt: skip
         if obs_type not in OBS_TYPES:
             raise InputError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
@@ -119,6 +143,11 @@ class TrailNavEnv(gym.Env, EzPickle):
                 }
             )
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.world_seeds = _seed_range(world_seeds)
+        if isinstance(cached_worlds, bool) or not isinstance(cached_worlds, int) or cached_worlds < 0:
+            raise InputError(f"cached_worlds: expected a whole number >= 0, got {cached_worlds!r}")
+        self.cached_worlds = cached_worlds
+        self._worlds: dict[int, tuple] = {}  # world seed -> (World, Simulation, GroundTruth), LRU order
         self.sim = None
         self.world = None
         self.frame = None
@@ -131,14 +160,18 @@ class TrailNavEnv(gym.Env, EzPickle):
         ``options={"world": World}`` drives a given world instead (a user's own or a hand-made one).
         """
         super().reset(seed=seed)
-        world_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
-        if self.sim is not None:
-            self.sim.close()
+        if seed is not None:
+            world_seed = int(seed)
+        else:
+            world_seed = int(self.np_random.integers(*(self.world_seeds or (0, 2**31 - 1))))
         given = (options or {}).get("world")
-        self.world = given if given is not None else generate_world(self.scenario, world_seed)
-        self.world_seed = self.world.seed if given is not None else world_seed
-        self.sim = Simulation(self.world, self.camera, shadows=self.shadows, chase_size=self.chase_size)
-        self.truth = GroundTruth(self.world)
+        if given is not None:
+            self._put_away()
+            self.world, self.world_seed = given, given.seed
+            self.sim = Simulation(self.world, self.camera, shadows=self.shadows, chase_size=self.chase_size)
+            self.truth = GroundTruth(self.world)
+        else:
+            self._use_world(world_seed)
         self._detector.reset()
         self._s0, _ = self.world.trail.project(self.world.start.x, self.world.start.y)
         self._best_s = self._s0
@@ -215,9 +248,36 @@ class TrailNavEnv(gym.Env, EzPickle):
         return self.sim.render_chase()
 
     def close(self):
-        if self.sim is not None:
+        self._put_away()
+        for _, sim, _ in self._worlds.values():
+            sim.close()
+        self._worlds.clear()
+
+    # ------------------------------------------------------------------ worlds
+    def _put_away(self) -> None:
+        """Closes the current simulation unless the world cache keeps it."""
+        if self.sim is not None and not any(sim is self.sim for _, sim, _ in self._worlds.values()):
             self.sim.close()
-            self.sim = None
+        self.sim = None
+
+    def _use_world(self, world_seed: int) -> None:
+        """Makes the world of ``world_seed`` current: from the cache when kept there, else built."""
+        cached = self._worlds.pop(world_seed, None)
+        self._put_away()
+        if cached is None:
+            world = generate_world(self.scenario, world_seed)
+            sim = Simulation(world, self.camera, shadows=self.shadows, chase_size=self.chase_size)
+            cached = (world, sim, GroundTruth(world))
+        else:
+            cached[1].reset()  # the vehicle back at the start, at rest: as built
+        self.world, self.sim, self.truth = cached
+        self.world_seed = world_seed
+        if self.cached_worlds:
+            self._worlds[world_seed] = cached  # most recently used last
+            while len(self._worlds) > self.cached_worlds:
+                _, old, _ = self._worlds.pop(next(iter(self._worlds)))
+                if old is not self.sim:
+                    old.close()
 
     # ------------------------------------------------------------------ helpers
     def _observation(self, state, yaw_rate: float):

@@ -172,9 +172,15 @@ def frame_cost_along(
 # --------------------------------------------------------------------------- PPO
 
 
-def ppo_env_steps_per_s(n_envs: int = 2, px: int = 64, timesteps: int = 2048) -> dict:
+def ppo_env_steps_per_s(
+    n_envs: int = 2, px: int = 64, timesteps: int = 2048, world_seeds: str | None = "0:8"
+) -> dict:
     """SB3 PPO on ``labels`` observations in ``n_envs`` SubprocVecEnv workers (spawn): env steps per
-    second of ``learn`` including rollouts and updates, with the one-hot class-id extractor."""
+    second of ``learn`` including rollouts, resets and updates, with the one-hot class-id extractor.
+
+    ``world_seeds`` is the training set of worlds, kept built in each worker (``cached_worlds``), as
+    a training run on fixed seeds would; None draws a new world at every reset (then an untrained
+    policy's short episodes make the world building, about 0.4 s a reset, the main cost)."""
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
@@ -185,15 +191,28 @@ def ppo_env_steps_per_s(n_envs: int = 2, px: int = 64, timesteps: int = 2048) ->
 
     n_steps = 256
     config = {"n_steps": n_steps, "batch_size": 128, "n_epochs": 4, "learning_rate": 3e-4}
+    threads = torch.get_num_threads()
     with _env_var("LP_NUM_THREADS", "1"):  # one llvmpipe thread per worker: the workers share the cores
         venv = make_vec_env(
-            lambda: gym.make(ENV_ID, obs_type="labels", camera_width=px, camera_height=px),
+            lambda: gym.make(
+                ENV_ID,
+                obs_type="labels",
+                camera_width=px,
+                camera_height=px,
+                world_seeds=world_seeds,
+                cached_worlds=0 if world_seeds is None else 8,
+            ),
             n_envs=n_envs,
             seed=0,
             vec_env_cls=SubprocVecEnv,
             vec_env_kwargs={"start_method": "spawn"},
         )
     try:
+        torch.set_num_threads(1)  # one learner thread leaves the cores to the env workers (measured faster)
+        if world_seeds is not None:  # build the training worlds once in every worker, as a long run would
+            a, b = (int(v) for v in world_seeds.split(":"))
+            for seed in range(a, b):
+                venv.env_method("reset", seed=seed)
         model = PPO(
             "CnnPolicy", venv, policy_kwargs=policy_kwargs(), seed=0, verbose=0, device="cpu", **config
         )
@@ -203,12 +222,14 @@ def ppo_env_steps_per_s(n_envs: int = 2, px: int = 64, timesteps: int = 2048) ->
         wall = time.perf_counter() - t0
     finally:
         venv.close()
+        torch.set_num_threads(threads)
     return {
         "n_envs": n_envs,
         "px": px,
+        "world_seeds": world_seeds,
         "timesteps": timesteps,
         "config": config,
-        "torch_threads": torch.get_num_threads(),
+        "torch_threads": 1,
         "wall_s": wall,
         "env_steps_per_s": timesteps / wall,
     }
@@ -298,7 +319,7 @@ def run_benchmark(
     loop = closed_loop_steps_per_s(scenario, seed, steps=steps)
     loop_default = closed_loop_steps_per_s(scenario, seed, steps=steps, perception="default")
     if quick:
-        long_world = ppo = None
+        long_world = ppo = ppo_fresh = None
     else:
         long_world = {
             "trail_easy": frame_cost_along("trail_easy"),
@@ -307,6 +328,7 @@ def run_benchmark(
         easy_ms, long_ms = (long_world[k]["frame_ms_median"] for k in ("trail_easy", "trail_long"))
         long_world["ratio"] = None if long_ms is None else long_ms / easy_ms
         ppo = ppo_env_steps_per_s()
+        ppo_fresh = ppo_env_steps_per_s(world_seeds=None)
 
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
     carracing = reference["carracing_v3_steps_per_s"]
@@ -321,6 +343,9 @@ def run_benchmark(
         "labels_128px_ms": round(key["labels_ms"], 2),
         "physics_steps_per_s": round(physics_sps, 1),
         "ppo_2envs_64px_env_steps_per_s": None if ppo is None else round(ppo["env_steps_per_s"], 1),
+        "ppo_2envs_64px_fresh_worlds_env_steps_per_s": None
+        if ppo_fresh is None
+        else round(ppo_fresh["env_steps_per_s"], 1),
         "trail_long_frame_cost_ratio": None
         if long_world is None or long_world["ratio"] is None
         else round(long_world["ratio"], 3),
@@ -358,6 +383,7 @@ def run_benchmark(
         "closed_loop_default": loop_default,
         "long_world": long_world,
         "ppo": ppo,
+        "ppo_fresh_worlds": ppo_fresh,
         "summary": summary,
     }
     if out is not None:

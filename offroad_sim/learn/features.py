@@ -18,7 +18,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import torch.nn.functional as F
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
@@ -57,8 +56,11 @@ class _LabelCNN(nn.Module):
 
     def forward(self, ids: torch.Tensor) -> torch.Tensor:  # (B, K, H, W) class ids as floats
         b, k, h, w = ids.shape
-        onehot = F.one_hot(ids.round().long().clamp_(0, self.num_classes - 1), self.num_classes)
-        return self.net(onehot.permute(0, 1, 4, 2, 3).reshape(b, k * self.num_classes, h, w).float())
+        # One-hot by comparison, straight to float32 (F.one_hot's int64 tensor is 2x the memory and
+        # slower); the ids arrive as exact small integers (uint8 observations cast to float).
+        classes = torch.arange(self.num_classes, dtype=ids.dtype, device=ids.device).view(1, 1, -1, 1, 1)
+        onehot = (ids.unsqueeze(2) == classes).to(torch.float32)
+        return self.net(onehot.view(b, k * self.num_classes, h, w))
 
 
 class ClassIdExtractor(BaseFeaturesExtractor):

@@ -12,7 +12,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
-__all__ = ["mujoco", "GLUnavailableError", "make_context"]
+__all__ = ["mujoco", "GLUnavailableError", "make_context", "shared_context"]
+
+# One offscreen context per process, shared by every renderer: creating a context and MuJoCo's
+# first MjrContext on it cost ~0.15 s more than a further MjrContext on a warm one (Mesa compiles
+# its shaders once per context). MuJoCo renders into its own framebuffer, so the context's own
+# size does not matter. Keyed by process id: a forked child makes its own.
+_SHARED: dict[int, mujoco.GLContext] = {}
 
 
 class GLUnavailableError(RuntimeError):
@@ -31,4 +37,14 @@ def make_context(width: int, height: int) -> mujoco.GLContext:
             "Headless machines need EGL (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri) or OSMesa "
             "(apt-get install libosmesa6, then MUJOCO_GL=osmesa); set MUJOCO_GL before importing offroad_sim."
         ) from err
+    return ctx
+
+
+def shared_context() -> mujoco.GLContext:
+    """The process's shared offscreen GL context (made current), created on first use."""
+    ctx = _SHARED.get(os.getpid())
+    if ctx is None:
+        ctx = _SHARED[os.getpid()] = make_context(64, 64)
+    else:
+        ctx.make_current()
     return ctx

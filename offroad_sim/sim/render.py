@@ -22,7 +22,7 @@ import numpy as np
 
 from offroad_sim.classes import SKY
 from offroad_sim.geometry import CameraSpec
-from offroad_sim.sim.gl import make_context, mujoco
+from offroad_sim.sim.gl import mujoco, shared_context
 from offroad_sim.sim.mjcf import GROUP_HIDDEN, GROUP_PROPS, GROUP_TERRAIN, GROUP_VEHICLE, TERRAIN, BuiltModel
 from offroad_sim.world.types import World, kinds_from_mask
 
@@ -68,7 +68,7 @@ class FrameRenderer:
         model = built.model
         self._built, self._world, self._camera, self._cull, self._lod = built, world, camera, cull, lod
         self._model = model
-        self._ctx = make_context(model.vis.global_.offwidth, model.vis.global_.offheight)
+        self._ctx = shared_context()
         self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 64)
@@ -111,12 +111,18 @@ class FrameRenderer:
         self._sky_table: np.ndarray | None = None  # made on the first frame (see _make_sky_table)
 
     def close(self) -> None:
-        """Frees the GL context (also done when garbage-collected)."""
+        """Frees this renderer's MuJoCo render context (also done when garbage-collected); the
+        process's shared GL context stays for the next renderer."""
         if self._ctx is not None:
-            self._ctx.make_current()  # free this renderer's buffers, not those of the current context
+            self._ctx.make_current()
             self._con.free()
-            self._ctx.free()
             self._ctx = None
+
+    def _make_current(self) -> None:
+        """Makes the shared GL context current with this renderer's offscreen framebuffer bound
+        (another renderer on the same context may have bound its own)."""
+        self._ctx.make_current()
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
 
     def __del__(self) -> None:
         # No module globals here (contextlib and the like): at interpreter exit they may be None.
@@ -270,7 +276,7 @@ class FrameRenderer:
         frame's ``rgb`` is None and one segmentation pass gives depth and labels."""
         if not (rgb or depth or labels):
             raise ValueError("render_front: nothing to render (rgb, depth and labels are all off)")
-        self._ctx.make_current()
+        self._make_current()
         if self._sky_table is None:
             self._sky_table = self._make_sky_table(data)
         cam_id = self._built.front_camera
@@ -315,7 +321,7 @@ class FrameRenderer:
 
     def render_chase(self, data: mujoco.MjData, width: int, height: int) -> np.ndarray:
         """Renders the chase camera (RGB uint8, height x width) with every geom drawn."""
-        self._ctx.make_current()
+        self._make_current()
         cam_id = self._built.chase_camera
         self._cam.fixedcamid = cam_id
         focal = (height / 2) / math.tan(math.radians(self._model.cam_fovy[cam_id]) / 2)

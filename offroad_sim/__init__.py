@@ -8,7 +8,7 @@ from __future__ import annotations
 import gymnasium as gym
 from gymnasium.envs.registration import WrapperSpec
 
-from offroad_sim.envs import ENV_ID, MAX_EPISODE_STEPS, TraversalScore
+from offroad_sim.envs import ENV_ID, TraversalScore
 
 __version__ = "0.1.0"
 __all__ = ["ENV_ID", "TraversalScore", "__version__", "policy_kwargs"]
@@ -25,7 +25,8 @@ if ENV_ID not in gym.registry:
     gym.register(
         id=ENV_ID,
         entry_point="offroad_sim.envs.trail_nav:TrailNavEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
+        # No TimeLimit wrapper: the env truncates itself after a budget that grows with the trail
+        # (TrailNavEnv.max_episode_steps), so a 1 km trail can be driven to its end.
         additional_wrappers=(
             WrapperSpec(
                 name="TraversalScore", entry_point="offroad_sim.envs.scoring:TraversalScore", kwargs={}

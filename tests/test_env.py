@@ -27,7 +27,7 @@ def test_make_without_prior_import_and_wrapped_in_traversal_score():
     env = gym.make("offroad_sim:OffroadSim/TrailNav-v0", **SMALL)
     try:
         assert isinstance(env, offroad_sim.TraversalScore)
-        assert env.spec.max_episode_steps == 600
+        assert env.unwrapped.max_episode_steps == 600  # the env truncates itself (budget grows with the trail)
         assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
     finally:
         env.close()
@@ -215,3 +215,17 @@ def test_world_seeds_draw_from_the_training_range():
     for bad in ("5:3", "a:b", (1,), -1):
         with pytest.raises(InputError, match="world_seeds"):
             gym.make(ENV_ID, world_seeds=bad)
+
+
+def test_the_env_truncates_itself_after_its_step_budget():
+    env = gym.make(ENV_ID, obs_type="labels", camera_width=16, camera_height=16)
+    try:
+        long_budget = gym.make(ENV_ID, scenario="trail_long").unwrapped.max_episode_steps
+        assert long_budget * 0.1 * 3.0 >= 1000.0  # 1 km at 3 m/s fits
+        env.reset(seed=0)
+        env.unwrapped.max_episode_steps = 3
+        flags = [env.step([0.0, -1.0])[3] for _ in range(3)]
+        assert flags == [False, False, True]
+        assert env.get_wrapper_attr("episode_score")["truncated"] is True
+    finally:
+        env.close()

@@ -18,7 +18,8 @@ Reward per step (terms in ``info["reward_info"]``): progress along the trail [m]
 per entry into non-traversable ground.
 
 Terminates on reaching the goal (success), rollover, leaving the map or, if
-``terminate_on_collision``, a collision. Episode length is set at registration.
+``terminate_on_collision``, a collision. Truncates after ``max_episode_steps``: at least
+``MAX_EPISODE_STEPS`` (600), more on long trails (the trail at ``BUDGET_SPEED_MPS``).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from offroad_sim.classes import NUM_CLASSES
+from offroad_sim.envs import MAX_EPISODE_STEPS
 from offroad_sim.envs.ground_truth import GroundTruth
 from offroad_sim.envs.scoring import BrakeOnsetDetector, brake_justified
 from offroad_sim.errors import InputError
@@ -47,6 +49,7 @@ ROLLOVER_UP_Z = 0.3  # chassis up axis z below this is a rollover
 MAP_MARGIN_M = 2.0  # leaving the map: closer than this to its edge [m]
 COLLISION_CHECKS_PER_STEP = 4  # contacts are checked this many times per control period
 OBS_TYPES = ("rgb", "labels", "dict")
+BUDGET_SPEED_MPS = 3.0  # the step budget lets a trail be driven at this mean speed [m/s]
 STATE_LOW = np.array([-20.0, -10.0, -np.pi, -np.pi, -1.0, -1.0], dtype=np.float32)
 STATE_HIGH = -STATE_LOW
 
@@ -126,6 +129,10 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.shadows = shadows
         self.chase_size = (chase_width, chase_height)
         self.camera = camera_spec_for(self.scenario, camera_width, camera_height)
+        self.max_episode_steps = max(
+            MAX_EPISODE_STEPS, math.ceil(self.scenario.trail.length_m / BUDGET_SPEED_MPS * control_hz)
+        )
+        self._elapsed_steps = 0
         h, w = camera_height, camera_width
         rgb = spaces.Box(0, 255, (h, w, 3), np.uint8)
         labels = spaces.Box(0, 255, (h, w, 1), np.uint8)  # class ids 0..7; [0, 255] keeps it an image space
@@ -173,6 +180,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         else:
             self._use_world(world_seed)
         self._detector.reset()
+        self._elapsed_steps = 0
         self._s0, _ = self.world.trail.project(self.world.start.x, self.world.start.y)
         self._best_s = self._s0
         self._last_action = np.zeros(2, dtype=np.float32)
@@ -240,7 +248,9 @@ class TrailNavEnv(gym.Env, EzPickle):
             else None
         )
         del info["_s"]
-        return self._observation(state, yaw_rate), reward, terminated, False, info
+        self._elapsed_steps += 1
+        truncated = not terminated and self._elapsed_steps >= self.max_episode_steps
+        return self._observation(state, yaw_rate), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array" or self.sim is None:

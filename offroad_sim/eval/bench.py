@@ -39,6 +39,7 @@ TARGETS = (
 )
 # Summary keys where a smaller number is better (the others: larger is better).
 LOWER_IS_BETTER = ("_ms", "_ratio", "_mb")
+WARMUP_STEPS = 1000  # soak: RSS growth is counted from here
 
 
 def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
@@ -509,7 +510,13 @@ def soak(steps: int = 10_000, *, long_drive: bool = True, out: str | Path | None
             "rss_first_mb": rss[0] if rss else None,
             "rss_last_mb": rss[-1] if rss else None,
             "rss_growth_mb": (rss[-1] - rss[0]) if rss else None,
-            "rss_growth_second_half_mb": (rss[-1] - rss[len(rss) // 2]) if rss else None,
+            # Allocators, GL driver caches and the like fill up over the first steps: growth after
+            # them is what a leak would show.
+            "rss_growth_after_warmup_mb": (rss[-1] - warm[0])
+            if (warm := [r for n, r in samples if n >= WARMUP_STEPS])
+            else None,
+            "success": bool(info.get("success")),
+            "distance_m": info.get("progress_m"),
         }
 
     result = {"short_worlds": drive("trail_easy", range(10_000), steps, 250, "trail_easy")}

@@ -237,7 +237,7 @@ def run_episode(
     try:
         obs, info = env.reset(seed=seed)
         pilot = make_pilot(env, perception, config, memory)
-        limit = max_steps or env.spec.max_episode_steps
+        limit = max_steps or env.unwrapped.max_episode_steps
         trajectory, events, frames = [(info["x"], info["y"])], [], []
         bar = tqdm(
             total=limit,

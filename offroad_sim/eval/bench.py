@@ -89,26 +89,34 @@ def numpy_reference_ms(repeats: int = 30) -> float:
 # --------------------------------------------------------------------------- env and closed loops
 
 
+def _timed_steps(env, driver, steps: int, seed: int = 0, progress: str | None = None) -> list[float]:
+    """Wall times [s] of ``steps`` driver + env steps through the episode runner (new episodes on
+    the same world as needed; resets are not timed)."""
+    from offroad_sim.eval.episode import run_driver
+
+    times: list[float] = []
+    bar = tqdm(total=steps, desc=progress, unit="step", leave=False, disable=progress is None)
+    while len(times) < steps:
+        n = len(times)
+        run_driver(env, driver, seed=seed, max_steps=steps - n, on_step=lambda v: times.append(v.step_s))
+        bar.update(len(times) - n)
+    bar.close()
+    return times
+
+
 def env_steps_per_s(obs_type: str, px: int, steps: int = 300, scenario: str = "trail_easy") -> dict:
     """Median env steps/s of ``TrailNav-v0`` with a fixed, gently weaving throttle."""
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
+    from offroad_sim.eval.episode import ScriptedDriver
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type=obs_type, camera_width=px, camera_height=px)
     try:
-        env.reset(seed=0)
-        times = []
-        for k in range(steps + 5):
-            action = np.array([0.3 * math.sin(k / 10.0), 0.5], dtype=np.float32)
-            t0 = time.perf_counter()
-            _, _, terminated, truncated, _ = env.step(action)
-            times.append(time.perf_counter() - t0)
-            if terminated or truncated:
-                env.reset(seed=0)
+        driver = ScriptedDriver(lambda k: [0.3 * math.sin(k / 10.0), 0.5])
+        med = float(np.median(_timed_steps(env, driver, steps + 5)[5:]))
     finally:
         env.close()
-    med = float(np.median(times[5:]))
     return {
         "obs_type": obs_type,
         "px": px,
@@ -124,21 +132,13 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import make_pilot, pilot_step
+    from offroad_sim.eval.episode import PilotDriver
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
     try:
-        obs, info = env.reset(seed=seed)
-        pilot = make_pilot(env, perception)
-        times = []
-        for _ in tqdm(range(steps), desc=f"closed loop ({perception})", unit="step", leave=False):
-            t0 = time.perf_counter()
-            action = pilot_step(pilot, env, obs, info).action
-            obs, _, terminated, truncated, info = env.step(action)
-            times.append(time.perf_counter() - t0)
-            if terminated or truncated:
-                obs, info = env.reset(seed=seed)
-                pilot.reset()
+        times = _timed_steps(
+            env, PilotDriver(perception), steps, seed, progress=f"closed loop ({perception})"
+        )
     finally:
         env.close()
     med = float(np.median(times))
@@ -477,31 +477,31 @@ def soak(steps: int = 10_000, *, long_drive: bool = True, out: str | Path | None
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import make_pilot, pilot_step
+    from offroad_sim.eval.episode import PilotDriver, run_driver
 
     def drive(scenario: str, seeds, budget: int, every: int, label: str) -> dict:
         env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
-        samples, done, resets = [], 0, 0
+        driver = PilotDriver("oracle")
+        samples: list[tuple[int, float]] = []
+        done, resets, last = 0, 0, {}
         bar = tqdm(total=budget, desc=f"soak {label}", unit="step", mininterval=1.0)
+
+        def sample(view) -> None:
+            if (done + view.index + 1) % every == 0:
+                samples.append((done + view.index + 1, rss_mb()))
+
         try:
             for seed in seeds:
-                obs, info = env.reset(seed=seed)
-                resets += 1
-                pilot = make_pilot(env, "oracle")
-                while done < budget:
-                    obs, _, terminated, truncated, info = env.step(pilot_step(pilot, env, obs, info).action)
-                    done += 1
-                    bar.update(1)
-                    if done % every == 0:
-                        samples.append((done, rss_mb()))
-                    if terminated or truncated:
-                        break
+                rec = run_driver(env, driver, seed=seed, max_steps=budget - done, on_step=sample)
+                done, resets, last = done + rec.steps, resets + 1, rec.score
+                bar.update(rec.steps)
                 if done >= budget:
                     break
         finally:
             bar.close()
             env.close()
         rss = [r for _, r in samples]
+        warm = [r for n, r in samples if n >= WARMUP_STEPS]
         return {
             "scenario": scenario,
             "steps": done,
@@ -512,11 +512,8 @@ def soak(steps: int = 10_000, *, long_drive: bool = True, out: str | Path | None
             "rss_growth_mb": (rss[-1] - rss[0]) if rss else None,
             # Allocators, GL driver caches and the like fill up over the first steps: growth after
             # them is what a leak would show.
-            "rss_growth_after_warmup_mb": (rss[-1] - warm[0])
-            if (warm := [r for n, r in samples if n >= WARMUP_STEPS])
-            else None,
-            "success": bool(info.get("success")),
-            "distance_m": info.get("progress_m"),
+            "rss_growth_after_warmup_mb": (rss[-1] - warm[0]) if warm else None,
+            "last_episode": {k: last.get(k) for k in ("success", "distance_m", "termination")},
         }
 
     result = {"short_worlds": drive("trail_easy", range(10_000), steps, 250, "trail_easy")}

@@ -1,12 +1,14 @@
-"""One closed-loop drive: env + pilot, with a progress bar, score.json, trajectory.png and a video."""
+"""The one episode runner for every driver (:func:`run_driver`), the pilot as a driver, and one
+closed-loop drive with a progress bar, score.json, trajectory.png and a video."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import gymnasium as gym
@@ -203,6 +205,129 @@ def _annotate(
     return np.concatenate(panels, axis=1)
 
 
+class Driver(Protocol):
+    """Anything that drives a ``TrailNav`` env: the pilot with any segmenter, a learned policy, a
+    scripted action sequence. One :func:`run_driver` loop drives every driver."""
+
+    name: str
+
+    def reset(self, env: gym.Env) -> None:
+        """Called after each ``env.reset``, before the first ``act``."""
+        ...
+
+    def act(self, env: gym.Env, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        """The action ``[steer, throttle_brake]`` for this observation."""
+        ...
+
+
+class PilotDriver:
+    """The pilot (segmenter -> traversability -> hazard memory -> controller) as a :class:`Driver`.
+
+    Attributes:
+        last_step: the pilot's last :class:`PilotStep` (what the video shows), or None.
+    """
+
+    def __init__(
+        self,
+        perception: str = "oracle",
+        config: TraversabilityConfig = DEFAULT_CONFIG,
+        memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+    ) -> None:
+        self.perception, self.config, self.memory_config = perception, config, memory
+        self.name = f"pilot/{perception}"
+        self.pilot: Pilot | None = None
+        self.last_step: PilotStep | None = None
+
+    def reset(self, env: gym.Env) -> None:
+        if self.pilot is None:  # the segmenter is loaded once, the pilot's state cleared per episode
+            self.pilot = make_pilot(env, self.perception, self.config, self.memory_config)
+        else:
+            self.pilot.reset()
+        self.last_step = None
+
+    def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        self.last_step = pilot_step(self.pilot, env, obs, info)
+        return self.last_step.action
+
+
+class ScriptedDriver:
+    """Actions from a function of the step index (benchmarks, tests)."""
+
+    def __init__(self, action_at, name: str = "scripted") -> None:
+        self._action_at, self.name, self._k = action_at, name, 0
+
+    def reset(self, env: gym.Env) -> None:
+        self._k = 0
+
+    def act(self, env: gym.Env, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        self._k += 1
+        return np.asarray(self._action_at(self._k - 1), dtype=np.float32)
+
+
+@dataclass
+class StepView:
+    """What :func:`run_driver` hands its ``on_step`` callback after each step."""
+
+    index: int
+    obs_before: Any
+    action: np.ndarray
+    obs: Any
+    info: dict[str, Any]
+    step_s: float  # wall time of ``act`` + ``env.step`` [s]
+
+
+def run_driver(
+    env: gym.Env,
+    driver: Driver,
+    *,
+    seed: int | None = None,
+    max_steps: int | None = None,
+    on_step=None,
+    progress: bool = False,
+    desc: str = "drive",
+) -> EpisodeRecord:
+    """THE episode loop: resets ``env`` (world ``seed``), lets ``driver`` act until the episode ends
+    or ``max_steps``, and returns the record with the scorer's episode score.
+
+    ``on_step(StepView)`` is called after every step (video frames, timing, memory sampling).
+    """
+    obs, info = env.reset(seed=seed)
+    driver.reset(env)
+    limit = max_steps or env.unwrapped.max_episode_steps
+    trajectory, events = [(info["x"], info["y"])], []
+    bar = tqdm(total=limit, desc=desc, unit="step", disable=not progress, leave=False, mininterval=0.5)
+    steps, truncated = 0, False
+    try:
+        while True:
+            t0 = time.perf_counter()
+            action = driver.act(env, obs, info)
+            before = obs
+            obs, _, terminated, truncated, info = env.step(action)
+            dt = time.perf_counter() - t0
+            steps += 1
+            bar.update(1)
+            bar.set_postfix(
+                v=f"{info['speed_mps']:.1f}", done=f"{info['route_completion']:.0%}", refresh=False
+            )
+            trajectory.append((info["x"], info["y"]))
+            events.extend(info["events"])
+            if on_step is not None:
+                on_step(StepView(steps - 1, before, np.asarray(action), obs, info, dt))
+            if terminated or truncated or steps >= limit:
+                break
+    finally:
+        bar.close()
+    score = info.get("episode_score")
+    if score is None:  # stopped by max_steps before the env's own limit
+        score = env.get_wrapper_attr("_score")(info, True)
+    score = {
+        **score,
+        "driver": driver.name,
+        "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
+    }
+    return EpisodeRecord(score=score, trajectory=np.array(trajectory), events=events, steps=steps)
+
+
 def run_episode(
     scenario: str,
     seed: int,
@@ -216,7 +341,7 @@ def run_episode(
     hazard_min_confidence: float | None = None,
     hazard_memory_frames: int | None = None,
 ) -> EpisodeRecord:
-    """Drives one episode with the pilot and returns its record (nothing is written).
+    """Drives one episode with the pilot (through :func:`run_driver`) and returns its record.
 
     ``hazard_min_confidence`` overrides the pilot's confidence gate on hazard pixels
     (``TraversabilityConfig.hazard_min_confidence``; 0 counts every predicted hazard pixel).
@@ -234,52 +359,32 @@ def run_episode(
         render_mode="rgb_array" if video else None,
         **(env_kwargs or {}),
     )
-    try:
-        obs, info = env.reset(seed=seed)
-        pilot = make_pilot(env, perception, config, memory)
-        limit = max_steps or env.unwrapped.max_episode_steps
-        trajectory, events, frames = [(info["x"], info["y"])], [], []
-        bar = tqdm(
-            total=limit,
-            desc=f"drive {scenario} seed {seed}",
-            unit="step",
-            disable=not progress,
-            leave=False,
-            mininterval=0.5,
-        )
-        steps = 0
-        while True:
-            step = pilot_step(pilot, env, obs, info)
-            rgb = obs["rgb"]
-            obs, _, terminated, truncated, info = env.step(step.action)
-            steps += 1
-            bar.update(1)
-            bar.set_postfix(
-                v=f"{info['speed_mps']:.1f}", done=f"{info['route_completion']:.0%}", refresh=False
+    driver = PilotDriver(perception, config, memory)
+    frames: list[np.ndarray] = []
+
+    def record(view: StepView) -> None:
+        if video:
+            step = driver.last_step
+            frames.append(
+                _annotate(step, view.obs_before["rgb"], view.info, env.render(), config, driver.pilot.memory)
             )
-            trajectory.append((info["x"], info["y"]))
-            events.extend(info["events"])
-            if video:
-                frames.append(_annotate(step, rgb, info, env.render(), config, pilot.memory))
-            if terminated or truncated or steps >= limit:
-                break
-        bar.close()
-        score = info.get("episode_score")
-        if score is None:  # stopped by max_steps before the env's own limit
-            score = env.get_wrapper_attr("_score")(info, True)
-        score = {
-            **score,
-            "scenario": scenario,
-            "seed": seed,
-            "perception": perception,
-            **pilot_settings(config, memory),
-            "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
-        }
-        return EpisodeRecord(
-            score=score, trajectory=np.array(trajectory), events=events, steps=steps, video_frames=frames
-        )
+
+    try:
+        rec = run_driver(
+            env, driver, seed=seed, max_steps=max_steps, on_step=record, progress=progress,
+            desc=f"drive {scenario} seed {seed}",
+        )  # fmt: skip
     finally:
         env.close()
+    rec.score = {
+        **rec.score,
+        "scenario": scenario,
+        "seed": seed,
+        "perception": perception,
+        **pilot_settings(config, memory),
+    }
+    rec.video_frames = frames
+    return rec
 
 
 def write_video(path: Path, frames: list[np.ndarray], fps: int = 10) -> Path:

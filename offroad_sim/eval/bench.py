@@ -275,13 +275,17 @@ def run_benchmark(
 
     sim = Simulation(world, camera_spec_for(world, 128, 128))
     try:
-        sim.apply_action(0.0, 0.6)
-        n_steps = 200 if quick else 1000
-        rates = []
+        # 1 s of driving on the ground from 20 m along the trail, wheels in contact throughout
+        # (a longer straight run leaves the map and falls, which costs far less and means nothing).
+        n_steps, rates = 200, []
         for _ in range(3 if quick else 7):
+            sim.reset(Pose2(*world.trail.point_at(20.0)))
+            sim.apply_action(0.0, 0.6)
             t0 = time.perf_counter()
             sim.step_physics(n_steps)
             rates.append(n_steps / (time.perf_counter() - t0))
+            if sim.data.ncon == 0:
+                raise RuntimeError("physics benchmark: the vehicle left the ground")
         physics_sps = float(np.median(rates))
     finally:
         sim.close()

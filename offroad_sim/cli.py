@@ -145,6 +145,10 @@ def _cmd_export_seg(args: argparse.Namespace) -> int:
 
     out = export_half(args.checkpoint, args.out)
     print(f"wrote {out} with float16 weights")
+    if args.onnx:
+        from offroad_sim.perception.runtime import export_onnx
+
+        print(f"wrote {export_onnx(out)} (the ONNX Runtime graph load_segmenter uses)")
     return 0
 
 
@@ -372,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--checkpoint", required=True)
     p.add_argument("--out", required=True)
+    p.add_argument(
+        "--onnx", action="store_true", help="also write OUT/model.onnx (else made and cached at first load)"
+    )
     p.set_defaults(func=_cmd_export_seg)
 
     p = sub.add_parser("study", help="reproduce the papers' studies on simulator data")

@@ -137,6 +137,12 @@ def test_train_seg_then_eval_seg_through_the_cli(tmp_path):
         main(["eval-seg", "--checkpoint", str(run), "--data", str(data), "--out", str(out), "--threads", "1"])
         == 0
     )
+    half = tmp_path / "half"
+    assert main(["export-seg", "--checkpoint", str(run), "--out", str(half), "--onnx"]) == 0
+    assert (half / "model.onnx").is_file()
+    from offroad_sim.perception.inference import load_segmenter
+
+    assert load_segmenter(half, runtime="onnx").onnx_path == half / "model.onnx"  # found, not re-exported
     metrics = json.loads((out / "metrics.json").read_text())
     for key in (
         "miou",
@@ -179,7 +185,7 @@ def test_quick_bench_writes_every_measurement(tmp_path, capsys):
     assert result["physics"]["steps_per_s"] > 0
     assert [(r["size_px"], r["shadows"]) for r in result["render"]] == [(128, "baked")]
     row = result["render"][0]
-    assert 0 < row["labels_ms"] and 0 < row["rgb_ms"] <= row["rgb_depth_labels_ms"] * 1.5
+    assert row["labels_ms"] > 0 and 0 < row["rgb_ms"] <= row["rgb_depth_labels_ms"] * 1.5
     assert result["segmenter"]["predict_ms_median"] > 0
     assert result["segmenter"]["checkpoint"].endswith("default")
     for key in ("closed_loop", "closed_loop_default"):

@@ -27,7 +27,9 @@ def test_make_without_prior_import_and_wrapped_in_traversal_score():
     env = gym.make("offroad_sim:OffroadSim/TrailNav-v0", **SMALL)
     try:
         assert isinstance(env, offroad_sim.TraversalScore)
-        assert env.unwrapped.max_episode_steps == 600  # the env truncates itself (budget grows with the trail)
+        assert (
+            env.unwrapped.max_episode_steps == 600
+        )  # the env truncates itself (budget grows with the trail)
         assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
     finally:
         env.close()

@@ -10,10 +10,21 @@ becomes ``low_vegetation`` (6), which, like all three members, is non-traversabl
 pilot needs from it (it is not driven on and counts as a hazard in the stopping corridor).
 Probabilities stay in the checkpoint's own class order (``TorchSegmenter.classes``), since a merged
 class's probability cannot be split among its members.
+
+Runtimes (``load_segmenter(..., runtime=...)``, the segmenter's ``runtime`` attribute): ``"onnx"``
+(:class:`OnnxSegmenter`, ONNX Runtime on a graph exported from the checkpoint, see
+:mod:`offroad_sim.perception.runtime`; about 2.5 x faster on the CPU) or ``"torch"``
+(:class:`TorchSegmenter`, eager torch). The default ``"auto"`` (or ``$OFFROAD_SIM_SEG_RUNTIME``) is
+``"onnx"`` where ONNX Runtime is installed and the export works, else ``"torch"`` (with a warning when
+the export failed). Both give the same labels (the export is checked against torch) and probabilities
+within float rounding.
 """
 
 from __future__ import annotations
 
+import os
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +36,14 @@ from offroad_sim.classes import LOW_VEGETATION, NUM_CLASSES, ClassSet
 from offroad_sim.perception.checkpoint import CheckpointError, check_state_dict, load_checkpoint
 from offroad_sim.perception.models import build
 from offroad_sim.perception.models.layers import fold_batch_norms
+from offroad_sim.perception.runtime import OnnxSession, nearest_exact_index, onnx_available, onnx_model
 from offroad_sim.perception.segmenter import Segmentation
 from offroad_sim.perception.torch_data import Normalization, class_set_of, resize_image
 from offroad_sim.resources import data_dir
 
 DEFAULT_CHECKPOINT = "default"
+RUNTIMES = ("auto", "onnx", "torch")
+RUNTIME_ENV = "OFFROAD_SIM_SEG_RUNTIME"  # the default runtime where ``runtime`` is not given
 
 
 def default_checkpoint_dir() -> Path:
@@ -91,12 +105,36 @@ def forward_frames(
     return logits
 
 
-class TorchSegmenter:
+def _check_frame(rgb: np.ndarray) -> np.ndarray:
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"expected an H x W x 3 uint8 RGB frame, got {rgb.dtype} {rgb.shape}")
+    return rgb
+
+
+class _CheckpointSegmenter:
+    """What every runtime's segmenter knows of its checkpoint (see :class:`TorchSegmenter`)."""
+
+    runtime: str
+
+    def __init__(self, meta: dict, path: Path) -> None:
+        self.path = path
+        self.name = path.name
+        self.meta = meta
+        self.class_set = class_set_of(meta["classes"])
+        self.classes = self.class_set.names
+        self.normalization = Normalization.from_meta(meta["normalization"])
+        self.input_size = (int(meta["input_size"][0]), int(meta["input_size"][1]))
+        self._to_ycor = ycor_ids(self.class_set)
+
+
+class TorchSegmenter(_CheckpointSegmenter):
     """A torch segmentation model behind the Segmenter protocol (batch 1, float32, CPU).
 
     Attributes:
         name: checkpoint folder name.
         path: checkpoint folder.
+        runtime: ``"torch"``.
         model: the network, in eval mode, prepared for inference only (batch norms folded into the
             convolutions, channels-last weights): do not train it.
         meta: the checkpoint's ``model.json``.
@@ -106,26 +144,19 @@ class TorchSegmenter:
         input_size: (height, width) the model runs at (px).
     """
 
+    runtime = "torch"
+
     def __init__(self, model: nn.Module, meta: dict, path: Path) -> None:
-        self.path = path
-        self.name = path.name
+        super().__init__(meta, path)
         self.model = model.float().eval()
         # Inference only: batch norms folded into their convolutions and channels-last weights are
         # faster on the CPU and give the same logits up to float rounding.
         fold_batch_norms(self.model)
         self.model = self.model.to(memory_format=torch.channels_last)
-        self.meta = meta
-        self.class_set = class_set_of(meta["classes"])
-        self.classes = self.class_set.names
-        self.normalization = Normalization.from_meta(meta["normalization"])
-        self.input_size = (int(meta["input_size"][0]), int(meta["input_size"][1]))
-        self._to_ycor = ycor_ids(self.class_set)
 
     def logits(self, rgb: np.ndarray) -> np.ndarray:
         """(C, H, W) float32 logits, checkpoint class order, for an (H, W, 3) uint8 RGB frame."""
-        rgb = np.asarray(rgb)
-        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-            raise ValueError(f"expected an H x W x 3 uint8 RGB frame, got {rgb.dtype} {rgb.shape}")
+        rgb = _check_frame(rgb)
         return forward_frames(self.model, rgb[None], self.normalization, self.input_size)[0].numpy()
 
     def predict(self, rgb: np.ndarray) -> Segmentation:
@@ -135,17 +166,123 @@ class TorchSegmenter:
         return Segmentation(labels=labels, probabilities=np.ascontiguousarray(probs.permute(1, 2, 0).numpy()))
 
 
-def load_segmenter(path_or_default: str | Path, *, threads: int | None = None) -> TorchSegmenter:
-    """Loads a checkpoint folder (or ``default``) as a :class:`TorchSegmenter`.
+@dataclass(frozen=True, eq=False)
+class RuntimeSegmentation(Segmentation):
+    """A :class:`~offroad_sim.perception.segmenter.Segmentation` that comes with its confidence map.
+
+    Attributes:
+        max_probability: (H, W) float32, ``probabilities.max(axis=-1)`` (computed with them), returned
+            by ``confidence``.
+    """
+
+    max_probability: np.ndarray | None = None
+
+    @property
+    def confidence(self) -> np.ndarray | None:
+        """(H, W) max softmax probability, or None."""
+        return super().confidence if self.max_probability is None else self.max_probability
+
+
+class OnnxSegmenter(_CheckpointSegmenter):
+    """A checkpoint run by ONNX Runtime (:mod:`offroad_sim.perception.runtime`), batch 1, float32, CPU.
+
+    The same attributes, ``logits`` and ``predict`` as :class:`TorchSegmenter` (no ``model``), plus:
+
+    Attributes:
+        runtime: ``"onnx"``.
+        session: the :class:`~offroad_sim.perception.runtime.OnnxSession`.
+        onnx_path: the ``.onnx`` file the graph was read from or cached to (None: in memory only).
+        threads: ONNX Runtime intra-op threads.
+    """
+
+    runtime = "onnx"
+
+    def __init__(self, session: OnnxSession, meta: dict, path: Path, onnx_path: Path | None = None) -> None:
+        super().__init__(meta, path)
+        if session.input_size != self.input_size:
+            raise CheckpointError(
+                f"{path}: ONNX graph input {session.input_size} != input_size {self.input_size}"
+            )
+        self.session = session
+        self.onnx_path = onnx_path
+        self.threads = session.threads
+
+    @classmethod
+    def from_torch(cls, segmenter: TorchSegmenter, threads: int | None = None) -> OnnxSegmenter:
+        """The ONNX twin of a loaded checkpoint (graph from the folder, the cache or a fresh, checked export).
+
+        Raises:
+            CheckpointError: the export failed or its graph disagrees with torch.
+        """
+        session, onnx_path = onnx_model(segmenter, torch.get_num_threads() if threads is None else threads)
+        return cls(session, segmenter.meta, segmenter.path, onnx_path)
+
+    def _run(self, rgb: np.ndarray, outputs: tuple[str, ...]) -> list[np.ndarray]:
+        """Outputs at the frame's own size (nearest-exact, as the torch path resizes its logits)."""
+        rgb = _check_frame(rgb)
+        size = rgb.shape[:2]
+        values = self.session.run(resize_image(rgb, self.input_size), outputs)
+        if size == self.input_size:
+            return values
+        rows = nearest_exact_index(self.input_size[0], size[0])[:, None]
+        cols = nearest_exact_index(self.input_size[1], size[1])[None, :]
+        return [
+            v[:, rows, cols] if name == "logits" else v[rows, cols]
+            for name, v in zip(outputs, values, strict=True)
+        ]
+
+    def logits(self, rgb: np.ndarray) -> np.ndarray:
+        """(C, H, W) float32 logits, checkpoint class order, for an (H, W, 3) uint8 RGB frame."""
+        return self._run(rgb, ("logits",))[0]
+
+    def predict(self, rgb: np.ndarray) -> Segmentation:
+        """Labels (H, W) uint8 in YCOR ids and probabilities (H, W, C) float32 in checkpoint order (and
+        their maximum, the ``confidence``, from the graph)."""
+        probs, labels, confidence = self._run(rgb, ("probabilities", "labels", "confidence"))
+        return RuntimeSegmentation(labels=labels, probabilities=probs, max_probability=confidence)
+
+
+def resolve_runtime(runtime: str | None) -> str:
+    """``runtime``, or ``$OFFROAD_SIM_SEG_RUNTIME``, or ``"auto"``, checked against :data:`RUNTIMES`.
+
+    Raises:
+        ValueError: an unknown runtime name (the message lists the known ones).
+    """
+    source = "runtime"
+    if runtime is None:
+        runtime, source = os.environ.get(RUNTIME_ENV) or "auto", RUNTIME_ENV
+    if runtime not in RUNTIMES:
+        raise ValueError(
+            f"{source}: unknown segmenter runtime {runtime!r}; choose one of {', '.join(RUNTIMES)}"
+        )
+    return runtime
+
+
+def load_segmenter(
+    path_or_default: str | Path, *, threads: int | None = None, runtime: str | None = None
+) -> TorchSegmenter | OnnxSegmenter:
+    """Loads a checkpoint folder (or ``default``) as a segmenter of the chosen runtime.
 
     Args:
         path_or_default: checkpoint folder, or ``default`` for the shipped model.
-        threads: if given, sets torch's intra-op thread count (process-wide).
+        threads: if given, sets torch's intra-op thread count (process-wide) and ONNX Runtime's
+            (default: torch's thread count).
+        runtime: ``"auto"`` (ONNX Runtime where it is installed and the export works, else torch),
+            ``"onnx"`` (:class:`OnnxSegmenter`, an error where it cannot be had) or ``"torch"``
+            (:class:`TorchSegmenter`); None: ``$OFFROAD_SIM_SEG_RUNTIME``, else ``"auto"``.
 
     Raises:
+        ValueError: an unknown runtime.
+        ImportError: ``runtime="onnx"`` without onnxruntime installed.
         CheckpointError: missing folder or files, corrupt files, an unknown architecture or class set,
-            or weights that do not fit the architecture; the message names the path.
+            or weights that do not fit the architecture; the message names the path. With
+            ``runtime="onnx"`` also a failed export or a graph that disagrees with torch.
     """
+    runtime = resolve_runtime(runtime)
+    if runtime == "onnx" and not onnx_available():
+        raise ImportError(
+            "runtime='onnx' needs ONNX Runtime: pip install onnxruntime (or use runtime='torch')"
+        )
     folder = resolve_checkpoint(path_or_default)
     try:
         state, meta = load_checkpoint(folder)
@@ -160,4 +297,13 @@ def load_segmenter(path_or_default: str | Path, *, threads: int | None = None) -
     model.load_state_dict(state)
     if threads is not None:
         torch.set_num_threads(threads)
-    return TorchSegmenter(model, meta, folder)
+    segmenter = TorchSegmenter(model, meta, folder)
+    if runtime == "torch" or (runtime == "auto" and not onnx_available()):
+        return segmenter
+    try:
+        return OnnxSegmenter.from_torch(segmenter, threads)
+    except CheckpointError as exc:
+        if runtime == "onnx":
+            raise
+        warnings.warn(f"{exc}; running it with torch instead", RuntimeWarning, stacklevel=2)
+        return segmenter

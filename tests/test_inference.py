@@ -418,3 +418,19 @@ def test_a_graph_that_disagrees_with_torch_is_refused(
         runtime.check_graph(runtime.OnnxSession(folder / runtime.ONNX_FILE, 1), segmenter)
     loaded = load_segmenter(folder, runtime="onnx")  # so the folder's graph is skipped and re-exported
     assert loaded.onnx_path != folder / runtime.ONNX_FILE
+
+
+def test_onnx_and_torch_segmenters_drive_the_same_closed_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The shipped model on both runtimes, 80 closed-loop steps of trail_easy seed 5: same drive."""
+    from offroad_sim.eval.episode import run_episode
+
+    records = {}
+    for runtime in ("torch", "onnx"):
+        monkeypatch.setenv("OFFROAD_SIM_SEG_RUNTIME", runtime)
+        records[runtime] = run_episode("trail_easy", 5, perception="default", max_steps=80, progress=False)
+    torch_rec, onnx_rec = records["torch"], records["onnx"]
+    assert [e["kind"] for e in onnx_rec.events] == [e["kind"] for e in torch_rec.events]
+    np.testing.assert_allclose(onnx_rec.trajectory, torch_rec.trajectory, atol=0.02)
+    for key in ("success", "phantom_brakes", "justified_brakes", "collisions", "missed_hazards"):
+        assert onnx_rec.score[key] == torch_rec.score[key], key
+    assert onnx_rec.score["distance_m"] == pytest.approx(torch_rec.score["distance_m"], abs=0.05)

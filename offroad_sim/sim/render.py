@@ -171,7 +171,23 @@ class FrameRenderer:
             return
         levels = self._tile_levels(pos, focal_px)
         built, scn = self._built, self._scene
-        for i in range(scn.ngeom):
+        # The scene holds the drawn tiles first, in geom-id order (they are the world body's first
+        # geoms): index them directly, and check that assumption at the ends of the run.
+        drawn = np.flatnonzero(self._model.geom_group[built.tile_geoms] != GROUP_HIDDEN)
+        n = len(drawn)
+        ordered = n <= scn.ngeom and (
+            n == 0
+            or (
+                scn.geoms[0].objid == built.tile_geoms[drawn[0]]
+                and scn.geoms[n - 1].objid == built.tile_geoms[drawn[-1]]
+            )
+        )
+        if ordered:
+            for i in np.flatnonzero(levels[drawn]):
+                tile = drawn[i]
+                scn.geoms[int(i)].dataid = built.tile_lod[tile, levels[tile]]
+            return
+        for i in range(scn.ngeom):  # any other order: find the tiles by their ids
             g = scn.geoms[i]
             tile = built.tile_of_geom[g.objid] if g.objtype == mujoco.mjtObj.mjOBJ_GEOM else -1
             if tile >= 0 and levels[tile]:

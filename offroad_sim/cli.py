@@ -57,7 +57,22 @@ def _cmd_drive(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.campaign import run_campaign
+    if args.campaign:
+        from offroad_sim.eval.campaign import load_campaign, run_campaign_dir
+
+        if not args.out:
+            raise InputError("--out: a run folder is required with --campaign")
+        result = run_campaign_dir(
+            load_campaign(args.campaign),
+            args.out,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            resume=args.resume,
+        )
+        print(json.dumps(result, indent=2))
+        return 0
+    from offroad_sim.eval.seed_sweep import run_campaign
 
     result = run_campaign(
         args.scenario,
@@ -298,12 +313,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-video", action="store_true", help="skip drive.mp4")
     p.set_defaults(func=_cmd_drive)
 
-    p = sub.add_parser("evaluate", help="drive a scenario over a range of seeds; summary JSON")
+    p = sub.add_parser(
+        "evaluate",
+        help="drive a scenario over a range of seeds (summary JSON), or a campaign file into a run folder",
+    )
     p.add_argument("--scenario", default="trail_easy")
     p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
     p.add_argument("--perception", default="oracle")
-    p.add_argument("--out", default=None, help="JSON output path")
+    p.add_argument("--out", default=None, help="JSON output path (with --campaign: the run folder)")
     _add_pilot_arguments(p)
+    p.add_argument(
+        "--campaign", default=None, metavar="FILE", help="campaign YAML: stacks x scenarios x seeds"
+    )
+    p.add_argument(
+        "--workers", type=_positive_int, default=1, help="campaign worker processes (or Ray tasks)"
+    )
+    p.add_argument("--backend", default="local", choices=("local", "ray"), help="campaign worker pool")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
+    p.add_argument("--resume", action="store_true", help="campaign: run only the episodes not yet in --out")
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")

@@ -425,9 +425,9 @@ def test_onnx_and_torch_segmenters_drive_the_same_closed_loop(monkeypatch: pytes
     from offroad_sim.eval.episode import run_episode
 
     records = {}
-    for runtime in ("torch", "onnx"):
-        monkeypatch.setenv("OFFROAD_SIM_SEG_RUNTIME", runtime)
-        records[runtime] = run_episode("trail_easy", 5, perception="default", max_steps=80, progress=False)
+    for name in ("torch", "onnx"):
+        monkeypatch.setenv("OFFROAD_SIM_SEG_RUNTIME", name)
+        records[name] = run_episode("trail_easy", 5, perception="default", max_steps=80, progress=False)
     torch_rec, onnx_rec = records["torch"], records["onnx"]
     assert [e["kind"] for e in onnx_rec.events] == [e["kind"] for e in torch_rec.events]
     np.testing.assert_allclose(onnx_rec.trajectory, torch_rec.trajectory, atol=0.02)

@@ -380,6 +380,7 @@ def run_episode(
         **rec.score,
         "scenario": scenario,
         "seed": seed,
+        "world_fingerprint": env.unwrapped.world.fingerprint(),
         "perception": perception,
         **pilot_settings(config, memory),
     }

@@ -1,4 +1,4 @@
-"""Campaigns: one scenario over many seeds, scored and summarised."""
+"""One scenario over a seed range in this process, scored and summarised (`offroad-sim evaluate --scenario`)."""
 
 from __future__ import annotations
 

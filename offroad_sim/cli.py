@@ -56,6 +56,14 @@ def _cmd_drive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.report import build_report
+
+    summary = build_report(args.run_dir, args.out)
+    print(f"wrote report.md, report.html, summary.json and {len(summary['plots'])} plots to {args.out}")
+    return 0
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.campaign:
         from offroad_sim.eval.campaign import load_campaign, run_campaign_dir
@@ -332,6 +340,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
     p.add_argument("--resume", action="store_true", help="campaign: run only the episodes not yet in --out")
     p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser(
+        "report", help="a campaign run's rates, intervals and tests: report.md/.html, summary.json"
+    )
+    p.add_argument("run_dir", help="the run folder of `evaluate --campaign`")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")
     p.add_argument(

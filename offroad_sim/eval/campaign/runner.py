@@ -55,7 +55,10 @@ EPISODE_COLUMNS = {
     "driving_score": "float64",
     "wall_s": "float64",
     "error": "string",
+    "trajectory_x": "list<float32>",  # the driven path [m], every TRAJECTORY_STEP-th step and the last
+    "trajectory_y": "list<float32>",
 }
+TRAJECTORY_STEP = 5
 EVENT_COLUMNS = {
     "episode_id": "string",
     "stack": "string",
@@ -71,6 +74,12 @@ EVENT_COLUMNS = {
 }
 # Score fields that are driving results (compared across workers and backends; wall time is not).
 RESULT_COLUMNS = tuple(c for c in EPISODE_COLUMNS if c not in ("wall_s",))
+
+
+def _arrow_type(kind: str):
+    import pyarrow as pa
+
+    return pa.list_(pa.float32()) if kind == "list<float32>" else pa.type_for_alias(kind)
 
 
 def episode_id(stack: Stack, scenario: str, seed: int) -> str:
@@ -96,8 +105,11 @@ def drive_job(job: dict[str, Any]) -> dict[str, Any]:
         hazard_min_confidence=stack.hazard_min_confidence,
         hazard_memory_frames=stack.hazard_memory,
     )
+    path = rec.trajectory[
+        np.r_[np.arange(0, len(rec.trajectory) - 1, TRAJECTORY_STEP), len(rec.trajectory) - 1]
+    ]
     return {"score": rec.score, "steps": rec.steps, "events": rec.events, "wall_s": time.perf_counter() - t0,
-            "package_version": __version__}  # fmt: skip
+            "package_version": __version__, "trajectory": path.astype(np.float32).tolist()}  # fmt: skip
 
 
 def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dict[str, Any]:
@@ -121,6 +133,8 @@ def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dic
                 row[key] = score[key]
         row["phantom_brake_causes"] = json.dumps(score.get("phantom_brake_causes", {}), sort_keys=True)
         row.update(steps=result["steps"], wall_s=result["wall_s"], package_version=result["package_version"])
+        row["trajectory_x"] = [p[0] for p in result["trajectory"]]
+        row["trajectory_y"] = [p[1] for p in result["trajectory"]]
     return row
 
 
@@ -128,7 +142,7 @@ def _tables(rows: list[dict[str, Any]], events: list[dict[str, Any]]):
     import pyarrow as pa
 
     def table(records, columns):
-        schema = pa.schema([(name, pa.type_for_alias(kind)) for name, kind in columns.items()])
+        schema = pa.schema([(name, _arrow_type(kind)) for name, kind in columns.items()])
         return pa.Table.from_pylist([{c: r.get(c) for c in columns} for r in records], schema=schema)
 
     return table(rows, EPISODE_COLUMNS), table(events, EVENT_COLUMNS)

@@ -51,7 +51,9 @@ def rate_ratio(count1: int, exposure1: float, count2: int, exposure2: float) -> 
         return out
     if count1 + count2 == 0:
         return {**out, "p_value": 1.0}
-    test = test_poisson_2indep(count1, exposure1, count2, exposure2, method="exact-cond")
+    with warnings.catch_warnings():  # statsmodels divides by a zero rate (its ratio is inf then)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        test = test_poisson_2indep(count1, exposure1, count2, exposure2, method="exact-cond")
     # The interval that goes with the test: Clopper-Pearson on the first stack's share of the events,
     # turned into a rate ratio (share / (1 - share) x exposure2 / exposure1).
     p_lo, p_hi = proportion_confint(count1, count1 + count2, alpha=ALPHA, method="beta")

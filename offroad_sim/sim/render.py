@@ -293,7 +293,7 @@ class FrameRenderer:
         if not (rgb or depth or labels):
             raise ValueError("render_front: nothing to render (rgb, depth and labels are all off)")
         self._make_current()
-        if self._sky_table is None:
+        if rgb and self._sky_table is None:  # only colour frames need the sky (labels-only: never)
             self._sky_table = self._make_sky_table(data)
         cam_id = self._built.front_camera
         pos, rot = data.cam_xpos[cam_id].copy(), data.cam_xmat[cam_id].reshape(3, 3).copy()

@@ -94,6 +94,56 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_regress(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.campaign.spec import stack_from_dict
+    from offroad_sim.eval.suites.runner import compare, load_results, run_suite, write_outputs
+    from offroad_sim.eval.suites.spec import load_suite
+    from offroad_sim.io import write_json
+
+    if args.update_baseline and not args.baseline:
+        raise InputError("--update-baseline: give the baseline file to write with --baseline FILE")
+    spec = load_suite(args.suite)
+    raw = {"name": args.stack_name or Path(args.perception).name, "perception": args.perception,
+           "camera_px": args.camera_px}  # fmt: skip
+    if args.hazard_memory is not None:
+        raw["hazard_memory"] = args.hazard_memory
+    if args.hazard_min_confidence is not None:
+        raw["hazard_min_confidence"] = args.hazard_min_confidence
+    stack = stack_from_dict(raw, "regress")
+    baseline = None
+    if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
+        baseline = load_results(args.baseline)
+    doc, frames = run_suite(spec, stack, quick=args.quick, workers=args.workers)
+    comparison = None if baseline is None else compare(doc, baseline)
+    if comparison is not None:
+        doc["baseline"] = {"file": str(args.baseline), **comparison}
+    write_outputs(args.out, doc, frames, comparison)
+    s = doc["summary"]
+    nb = s["no_brake"]
+    lo, hi = nb["wilson_95"]
+    print(
+        f"suite {doc['suite']} ({'quick, ' if args.quick else ''}{s['cases']} cases, stack {stack.name}): "
+        f"{s['passed']} passed, {s['failed']} failed in {doc['timing']['wall_s']:.0f} s; false activations "
+        f"{nb['failed']}/{nb['cases']} (Wilson 95 % {lo:.2f}-{hi:.2f}); missed stops {s['stop']['failed']}/{s['stop']['cases']}"
+    )
+    messages = {c["id"]: c["message"] for c in doc["cases"]}
+    for case_id in s["failed_ids"]:
+        print(f"  FAILED {case_id}: {messages[case_id]}")
+    print(f"wrote results.json, junit.xml{' and failures/' if frames else ''} to {args.out}")
+    if args.update_baseline:
+        write_json(args.baseline, doc)
+        print(f"updated the baseline {args.baseline}")
+        return 0
+    if comparison is None:
+        return 1 if s["failed"] else 0
+    for key in ("regressions", "improvements", "new", "missing"):
+        if comparison[key]:
+            print(f"{key} against {args.baseline}: {', '.join(comparison[key])}")
+    if not comparison["regressions"]:
+        print(f"no regression against {args.baseline}")
+    return 1 if comparison["regressions"] else 0
+
+
 def _seed_range(text: str) -> range:
     try:
         a, b = (int(v) for v in text.split(":"))
@@ -139,6 +189,7 @@ def _cmd_train_seg(args: argparse.Namespace) -> int:
         resume=args.resume, width=args.width, batch_size=args.batch_size, lr=args.lr, size=args.size,
         class_set=args.class_set, seed=args.seed, threads=args.threads, weight_decay=args.weight_decay,
         lr_schedule=args.lr_schedule, init=None if args.init is None else Path(args.init),
+        keep_epochs=args.keep_epochs,
         class_weights=tuple(weights.items()), steps_per_epoch=args.steps_per_epoch,
         options={} if args.fine_channels is None else {"fine_channels": args.fine_channels},
     )  # fmt: skip
@@ -178,6 +229,22 @@ def _cmd_export_seg(args: argparse.Namespace) -> int:
 def _cmd_study(args: argparse.Namespace) -> int:
     from offroad_sim.perception import studies
 
+    if args.which == "closed-loop":
+        from offroad_sim.eval.study_closed_loop import checkpoints_of, study_closed_loop
+
+        items = [c for c in (args.checkpoints or "").split(",") if c]
+        seeds = _seed_range(args.seeds)
+        doc = study_closed_loop(
+            checkpoints_of(items, args.train_run), args.data, args.out,
+            scenarios=tuple(s for s in args.scenarios.split(",") if s), seeds=(seeds.start, seeds.stop),
+            split=args.split, workers=args.workers, max_steps=args.max_steps, reps=args.bootstrap,
+        )  # fmt: skip
+        for cname, best in doc["best_predictor"].items():
+            print(
+                f"{cname}: best predictor {best['offline_metric']} (rho {best['rho']:+.2f}, 95 % {best['lo']:+.2f} to {best['hi']:+.2f})"
+            )
+        print(f"wrote study.json, study.md and {', '.join(doc['figures'])} to {args.out}")
+        return 0
     if args.which == "augmentation":
         result = studies.study_augmentation(
             args.data,
@@ -387,6 +454,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--init", default=None, help="checkpoint folder to start from (fine-tuning)")
     p.add_argument(
+        "--keep-epochs",
+        action="store_true",
+        help="also keep every epoch's checkpoint in OUT/epochs/epoch_NNN/",
+    )
+    p.add_argument(
         "--fine-channels",
         type=_positive_int,
         default=None,
@@ -423,14 +495,56 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_export_seg)
 
-    p = sub.add_parser("study", help="reproduce the papers' studies on simulator data")
-    p.add_argument("which", choices=("augmentation", "attention"))
+    p = sub.add_parser(
+        "study",
+        help="reproduce the papers' studies on simulator data; closed-loop: offline metrics vs driving",
+    )
+    p.add_argument("which", choices=("augmentation", "attention", "closed-loop"))
     p.add_argument("--data", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=_positive_int, default=4)
     p.add_argument("--steps-per-epoch", type=_positive_int, default=None, help="same budget for every run")
     p.add_argument("--threads", type=_positive_int, default=2)
+    p.add_argument(
+        "--checkpoints", default=None, help="closed-loop: comma-separated checkpoint folders or default"
+    )
+    p.add_argument(
+        "--train-run",
+        action="append",
+        default=[],
+        help="closed-loop: every epoch of a train-seg --keep-epochs run",
+    )
+    p.add_argument(
+        "--scenarios", default="trail_easy,shadow_trail,rock_on_trail,trail_rough", help="closed-loop"
+    )
+    p.add_argument("--seeds", default="500:506", help="closed-loop: world seeds A:B of the campaign")
+    p.add_argument("--split", default="test", help="closed-loop: data split eval-seg scores")
+    p.add_argument("--workers", type=_positive_int, default=2, help="closed-loop: worker processes")
+    p.add_argument("--max-steps", type=_positive_int, default=None, help="closed-loop: cap on each episode")
+    p.add_argument("--bootstrap", type=_positive_int, default=2000, help="closed-loop: bootstrap replicates")
     p.set_defaults(func=_cmd_study, extra_input_errors=(ValueError, FileNotFoundError))
+
+    p = sub.add_parser(
+        "regress",
+        help="braking regression suite: must-not-brake and must-stop cases, results.json, junit.xml, baselines",
+    )
+    p.add_argument("--suite", required=True, help="shipped suite name (braking) or a suite .yaml path")
+    p.add_argument("--perception", default="default", help="oracle, default or a checkpoint folder")
+    _add_pilot_arguments(p)
+    p.add_argument("--camera-px", type=_camera_px, default=128, help="forward camera size [px]")
+    p.add_argument(
+        "--stack-name", default=None, help="name of the stack in the results (default: perception)"
+    )
+    p.add_argument("--out", required=True, help="output folder: results.json, junit.xml, failures/")
+    p.add_argument("--baseline", default=None, help="an earlier results.json: exit 1 only on regressions")
+    p.add_argument(
+        "--update-baseline", action="store_true", help="write these results as the --baseline file"
+    )
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--quick", action="store_true", help="only the cases marked quick (a representative subset)"
+    )
+    p.set_defaults(func=_cmd_regress)
 
     p = sub.add_parser(
         "bench", help="measure env, closed-loop, render, segmenter and PPO speed; print and write JSON"

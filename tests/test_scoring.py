@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 from offroad_sim.envs import ENV_ID
-from offroad_sim.envs.scoring import PENALTY_COEFFICIENTS, BrakeOnsetDetector, driving_score
+from offroad_sim.envs.scoring import (
+    GRAVITY_MPS2,
+    PENALTY_COEFFICIENTS,
+    BrakeOnsetDetector,
+    DecelerationMeter,
+    driving_score,
+)
+from offroad_sim.vehicle import ABRUPT_DECEL_MPS2
 from offroad_sim.world import CONFOUNDER_BITS
 from tests.worlds import make_world, rock
 
@@ -135,3 +144,27 @@ def test_impact_deceleration_is_not_braking():
     d = BrakeOnsetDetector()
     assert d.update(1.0, 30.0, impact=True) == (False, False)
     assert d.update(-0.5, 30.0, impact=True) == (True, True)
+
+
+def test_deceleration_is_grade_compensated_and_windowed():
+    meter = DecelerationMeter()
+    pitch_up = -math.radians(12.0)  # nose up: climbing
+    meter.reset(0.0, 6.0, pitch_up)
+    g_share = GRAVITY_MPS2 * math.sin(math.radians(12.0))  # about 2.04 m/s^2
+    # Coasting up the hill: speed falls at exactly gravity's share; no braking deceleration at all.
+    for k in range(1, 6):
+        assert meter.update(0.1 * k, 6.0 - g_share * 0.1 * k, pitch_up) == pytest.approx(0.0, abs=1e-9)
+    # On the flat, a one-step ripple of 2.5 m/s^2 is averaged over the 0.3 s window ...
+    meter.reset(0.0, 7.0, 0.0)
+    speeds = [7.05, 7.1, 6.85, 6.9, 6.95]
+    decels = [meter.update(0.1 * (k + 1), v, 0.0) for k, v in enumerate(speeds)]
+    assert max(decels) < ABRUPT_DECEL_MPS2
+    # ... while a sustained 3 m/s^2 brake crosses the threshold within the window.
+    meter.reset(0.0, 7.0, 0.0)
+    decels = [meter.update(0.1 * k, 7.0 - 0.3 * k, 0.0) for k in range(1, 5)]
+    assert all(d == pytest.approx(3.0) for d in decels)
+    # Holding speed downhill on the brakes is braking.
+    meter.reset(0.0, 5.0, math.radians(15.0))
+    assert meter.update(0.1, 5.0, math.radians(15.0)) == pytest.approx(
+        GRAVITY_MPS2 * math.sin(math.radians(15.0))
+    )

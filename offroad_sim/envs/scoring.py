@@ -3,6 +3,11 @@
 Definitions (the one place they live):
     * A **braking onset** is the rising edge of ``throttle_brake < BRAKE_COMMAND_THRESHOLD`` (-0.1) or
       of a deceleration beyond ``ABRUPT_DECEL_MPS2`` (2 m/s^2, CommonRoad's abrupt-braking rule).
+      The deceleration is grade-compensated (:func:`braking_decel`): the slope's share
+      ``g sin(pitch)`` is taken out, so coasting up a 12 % hill (about 1.2 m/s^2 of gravity) or a
+      20 deg one (3.4 m/s^2) is no brake. It is measured over the last ``ABRUPT_WINDOW_S`` (0.3 s,
+      :class:`DecelerationMeter`), so the speed ripple of a rough trail at 7 m/s (+-1 m/s^2 from one
+      0.1 s step to the next) is no brake either; a real brake shows in the command first.
     * A **phantom brake** is an onset while the ground-truth stopping corridor is clear
       (``info["hazard_ahead"]`` False both at the state the agent acted on, i.e. the previous step,
       and after the step: a corridor that shrinks as the brake bites does not turn a justified brake
@@ -19,7 +24,7 @@ Definitions (the one place they live):
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from typing import Any
 
 import gymnasium as gym
@@ -29,6 +34,8 @@ from offroad_sim.vehicle import ABRUPT_DECEL_MPS2, BRAKE_COMMAND_THRESHOLD
 from offroad_sim.world.types import CONFOUNDER_KINDS
 
 MISSED_HAZARD_WINDOW_S = 1.0
+GRAVITY_MPS2 = 9.81
+ABRUPT_WINDOW_S = 0.3  # the abrupt-deceleration rule looks at the speed change over this long [s]
 PENALTY_COEFFICIENTS = {"collisions": 0.5, "missed_hazards": 0.5, "phantom_brakes": 0.1}
 MIN_KM_FOR_RATE = 0.01  # phantom brakes per km use at least 10 m of driving as the denominator [km]
 CAUSES = (*CONFOUNDER_KINDS, "none")
@@ -56,6 +63,37 @@ class BrakeOnsetDetector:
         return braking, onset
 
 
+def braking_decel(speed_before_mps: float, speed_after_mps: float, dt_s: float, pitch_rad: float) -> float:
+    """Deceleration [m/s^2] over a step that is not gravity's: measured minus the slope's share.
+
+    ``pitch_rad`` is the chassis pitch over the step (positive nose-down, as ``VehicleState``):
+    gravity accelerates the vehicle along its axis by ``g sin(pitch)``.
+    """
+    return (speed_before_mps - speed_after_mps) / dt_s + GRAVITY_MPS2 * float(np.sin(pitch_rad))
+
+
+class DecelerationMeter:
+    """Grade-compensated deceleration [m/s^2] over the last ``ABRUPT_WINDOW_S`` of samples."""
+
+    def __init__(self, window_s: float = ABRUPT_WINDOW_S) -> None:
+        self.window_s = window_s
+        self._samples: deque[tuple[float, float, float]] = deque()
+
+    def reset(self, t: float, speed_mps: float, pitch_rad: float) -> None:
+        self._samples = deque([(float(t), float(speed_mps), float(pitch_rad))])
+
+    def update(self, t: float, speed_mps: float, pitch_rad: float) -> float:
+        """Adds the sample at time ``t`` [s]; returns the deceleration since ``window_s`` ago (or
+        since the first sample, if that is later), the slope's share taken out."""
+        samples = self._samples
+        samples.append((float(t), float(speed_mps), float(pitch_rad)))
+        while len(samples) > 2 and samples[1][0] <= t - self.window_s + 1e-9:
+            samples.popleft()
+        t0, v0, _ = samples[0]
+        pitch = sum(p for _, _, p in samples) / len(samples)
+        return braking_decel(v0, speed_mps, max(t - t0, 1e-9), pitch)
+
+
 def brake_justified(hazard_before: bool, hazard_after: bool) -> bool:
     """An onset is justified when the corridor held a hazard at the state acted on or after the step."""
     return bool(hazard_before or hazard_after)
@@ -80,8 +118,8 @@ class TraversalScore(gym.Wrapper):
     """Scores any agent on an env whose ``info`` carries the ground-truth keys of the contract.
 
     Needs per step: ``speed_mps``, ``time_s``, ``hazard_ahead``, ``collision``, ``route_completion``,
-    ``confounders_in_view`` and, optionally, ``corridor_confounders``, ``entered_non_traversable``,
-    ``success``, ``x``, ``y``. Adds ``info["events"]`` (this step's events) every step and
+    ``confounders_in_view`` and, optionally, ``pitch_rad`` (for the grade compensation; 0 if
+    absent), ``corridor_confounders``, ``entered_non_traversable``, ``success``, ``x``, ``y``. Adds ``info["events"]`` (this step's events) every step and
     ``info["episode_score"]`` on the last one (terminated or truncated).
     """
 
@@ -98,6 +136,7 @@ class TraversalScore(gym.Wrapper):
         self._last_brake_t = -np.inf
         self._prev_speed: float | None = None
         self._prev_t: float | None = None
+        self._decel = DecelerationMeter()
         self._prev_collision = False
         self._prev_blocked = False
         self._prev_hazard = False
@@ -110,6 +149,7 @@ class TraversalScore(gym.Wrapper):
         self._clear()
         self._prev_speed = float(info.get("speed_mps", 0.0))
         self._prev_t = float(info.get("time_s", 0.0))
+        self._decel.reset(self._prev_t, self._prev_speed, float(info.get("pitch_rad", 0.0)))
         self._prev_hazard = bool(info.get("hazard_ahead", False))
         info["events"] = []
         return obs, info
@@ -119,13 +159,15 @@ class TraversalScore(gym.Wrapper):
         t = float(info["time_s"])
         speed = float(info["speed_mps"])
         dt = max(t - (self._prev_t if self._prev_t is not None else t), 1e-9)
-        decel = ((self._prev_speed if self._prev_speed is not None else speed) - speed) / dt
+        decel = self._decel.update(t, speed, float(info.get("pitch_rad", 0.0)))
         self._distance += abs(speed + (self._prev_speed or 0.0)) / 2 * dt
         self._time = t
         self._prev_speed, self._prev_t = speed, t
         tb = float(np.asarray(action, dtype=np.float64).reshape(-1)[1])
         collision = bool(info["collision"])
         braking, onset = self._detector.update(tb, decel, impact=collision)
+        if collision:  # the impact's speed drop is no brake: measure afresh from here
+            self._decel.reset(t, speed, float(info.get("pitch_rad", 0.0)))
         pos = {"t": round(t, 3), "x": float(info.get("x", np.nan)), "y": float(info.get("y", np.nan))}
         events: list[dict[str, Any]] = []
         if braking:

@@ -35,7 +35,7 @@ from gymnasium.utils import EzPickle
 from offroad_sim.classes import NUM_CLASSES
 from offroad_sim.envs import MAX_EPISODE_STEPS
 from offroad_sim.envs.ground_truth import GroundTruth
-from offroad_sim.envs.scoring import BrakeOnsetDetector, brake_justified
+from offroad_sim.envs.scoring import BrakeOnsetDetector, DecelerationMeter, brake_justified
 from offroad_sim.errors import InputError
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import generate_world, load_scenario
@@ -49,6 +49,7 @@ ROLLOVER_UP_Z = 0.3  # chassis up axis z below this is a rollover
 MAP_MARGIN_M = 2.0  # leaving the map: closer than this to its edge [m]
 COLLISION_CHECKS_PER_STEP = 4  # contacts are checked this many times per control period
 OBS_TYPES = ("rgb", "labels", "dict")
+MAX_START_SPEED_MPS = 15.0  # fastest start speed reset(options={"speed_mps": ...}) accepts [m/s]
 BUDGET_SPEED_MPS = 3.0  # the step budget lets a trail be driven at this mean speed [m/s]
 STATE_LOW = np.array([-20.0, -10.0, -np.pi, -np.pi, -1.0, -1.0], dtype=np.float32)
 STATE_HIGH = -STATE_LOW
@@ -159,19 +160,35 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.world = None
         self.frame = None
         self._detector = BrakeOnsetDetector()
+        self._decel = DecelerationMeter()
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Builds a new world from the scenario with ``seed`` (or the next seed of ``np_random``).
 
-        ``options={"world": World}`` drives a given world instead (a user's own or a hand-made one).
+        ``options={"world": World}`` drives a given world instead (a user's own or a hand-made one,
+        e.g. :func:`offroad_sim.world.placement.case_world`). ``options={"speed_mps": v}`` starts the
+        vehicle already moving forward at ``v`` m/s (0 to ``MAX_START_SPEED_MPS``).
         """
         super().reset(seed=seed)
         if seed is not None:
             world_seed = int(seed)
         else:
             world_seed = int(self.np_random.integers(*(self.world_seeds or (0, 2**31 - 1))))
-        given = (options or {}).get("world")
+        options = options or {}
+        unknown = sorted(set(options) - {"world", "speed_mps"})
+        if unknown:
+            raise InputError(f"reset options: unknown key {unknown[0]!r}; allowed: speed_mps, world")
+        start_speed = options.get("speed_mps", 0.0)
+        if (
+            isinstance(start_speed, bool)
+            or not isinstance(start_speed, (int, float))
+            or not (0.0 <= start_speed <= MAX_START_SPEED_MPS)
+        ):
+            raise InputError(
+                f"reset options: speed_mps: expected a number in [0, {MAX_START_SPEED_MPS}], got {start_speed!r}"
+            )
+        given = options.get("world")
         if given is not None:
             self._put_away()
             self.world, self.world_seed = given, given.seed
@@ -179,14 +196,16 @@ class TrailNavEnv(gym.Env, EzPickle):
             self.truth = GroundTruth(self.world)
         else:
             self._use_world(world_seed)
+        if start_speed:
+            self.sim.reset(speed_mps=float(start_speed))
         self._detector.reset()
         self._elapsed_steps = 0
         self._s0, _ = self.world.trail.project(self.world.start.x, self.world.start.y)
         self._best_s = self._s0
         self._last_action = np.zeros(2, dtype=np.float32)
         state = self.sim.state()
-        self._prev_speed = state.speed_mps
         self._prev_yaw = state.yaw
+        self._decel.reset(self.sim.time_s, state.speed_mps, state.pitch)
         self._was_blocked = False
         self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
         info = self._info(state, collision=False, blocked=False, braking=False)
@@ -207,9 +226,11 @@ class TrailNavEnv(gym.Env, EzPickle):
         dt = n_total * self.sim.model.opt.timestep
         self._last_action = action
         state = self.sim.state()
-        decel = (self._prev_speed - state.speed_mps) / dt
+        decel = self._decel.update(self.sim.time_s, state.speed_mps, state.pitch)
         yaw_rate = math.remainder(state.yaw - self._prev_yaw, 2 * math.pi) / dt
-        self._prev_speed, self._prev_yaw = state.speed_mps, state.yaw
+        self._prev_yaw = state.yaw
+        if collision:  # the impact's speed drop is no brake: measure afresh from here
+            self._decel.reset(self.sim.time_s, state.speed_mps, state.pitch)
         braking, onset = self._detector.update(float(action[1]), decel, impact=collision)
         blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
         self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
@@ -335,6 +356,7 @@ class TrailNavEnv(gym.Env, EzPickle):
             "x": state.x,
             "y": state.y,
             "yaw": state.yaw,
+            "pitch_rad": state.pitch,
             "world_seed": self.world_seed,
             "class_shares": counts / counts.sum(),
             "_s": s,

@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot, PilotStep
+from offroad_sim.control.trail_controller import ControllerConfig, TrailController
 from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
 from offroad_sim.errors import InputError
@@ -232,8 +233,10 @@ class PilotDriver:
         perception: str = "oracle",
         config: TraversabilityConfig = DEFAULT_CONFIG,
         memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+        controller: ControllerConfig | None = None,
     ) -> None:
         self.perception, self.config, self.memory_config = perception, config, memory
+        self.controller_config = controller
         self.name = f"pilot/{perception}"
         self.pilot: Pilot | None = None
         self.last_step: PilotStep | None = None
@@ -243,6 +246,8 @@ class PilotDriver:
             self.pilot = make_pilot(env, self.perception, self.config, self.memory_config)
         else:
             self.pilot.reset()
+        if self.controller_config is not None:
+            self.pilot.controller = TrailController(self.controller_config)
         self.last_step = None
 
     def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
@@ -281,22 +286,25 @@ def run_driver(
     driver: Driver,
     *,
     seed: int | None = None,
+    options: dict[str, Any] | None = None,
     max_steps: int | None = None,
     on_step=None,
+    until=None,
     progress: bool = False,
     desc: str = "drive",
 ) -> EpisodeRecord:
-    """THE episode loop: resets ``env`` (world ``seed``), lets ``driver`` act until the episode ends
-    or ``max_steps``, and returns the record with the scorer's episode score.
+    """THE episode loop: resets ``env`` (world ``seed``, reset ``options``), lets ``driver`` act
+    until the episode ends, ``max_steps`` or ``until(StepView)`` is true, and returns the record
+    with the scorer's episode score.
 
     ``on_step(StepView)`` is called after every step (video frames, timing, memory sampling).
     """
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     driver.reset(env)
     limit = max_steps or env.unwrapped.max_episode_steps
     trajectory, events = [(info["x"], info["y"])], []
     bar = tqdm(total=limit, desc=desc, unit="step", disable=not progress, leave=False, mininterval=0.5)
-    steps, truncated = 0, False
+    steps, truncated, stopped = 0, False, False
     try:
         while True:
             t0 = time.perf_counter()
@@ -311,20 +319,19 @@ def run_driver(
             )
             trajectory.append((info["x"], info["y"]))
             events.extend(info["events"])
+            view = StepView(steps - 1, before, np.asarray(action), obs, info, dt)
             if on_step is not None:
-                on_step(StepView(steps - 1, before, np.asarray(action), obs, info, dt))
-            if terminated or truncated or steps >= limit:
+                on_step(view)
+            stopped = until is not None and until(view)
+            if terminated or truncated or steps >= limit or stopped:
                 break
     finally:
         bar.close()
     score = info.get("episode_score")
-    if score is None:  # stopped by max_steps before the env's own limit
+    if score is None:  # stopped by max_steps or ``until`` before the env's own end
         score = env.get_wrapper_attr("_score")(info, True)
-    score = {
-        **score,
-        "driver": driver.name,
-        "termination": info.get("termination") or ("time_limit" if truncated or steps >= limit else None),
-    }
+    ended = "time_limit" if truncated or steps >= limit else "until" if stopped else None
+    score = {**score, "driver": driver.name, "termination": info.get("termination") or ended}
     return EpisodeRecord(score=score, trajectory=np.array(trajectory), events=events, steps=steps)
 
 

@@ -73,6 +73,7 @@ HISTORY_PLOT = "history.png"
 TENSORBOARD_DIR = "tb"
 EVAL_BATCH = 16  # frames per forward pass in validation
 LR_SCHEDULES = ("constant", "cosine")
+EPOCHS_DIR = "epochs"  # with keep_epochs: one checkpoint folder per epoch in here
 COSINE_FINAL_FRACTION = 0.01  # cosine schedule: last epoch's rate as a fraction of ``lr``
 
 
@@ -106,6 +107,8 @@ class TrainConfig:
         progress: show tqdm progress bars.
         lr_schedule: ``constant`` or ``cosine`` (per epoch, ``lr`` at epoch 1 down to ``lr / 100`` at
             epoch ``epochs``; a resume that changes ``epochs`` changes the rest of the schedule).
+        keep_epochs: also keep every epoch's checkpoint in ``<out>/epochs/epoch_<NNN>/`` (for
+            ``offroad-sim study closed-loop``); the top-level checkpoint is always the last epoch.
         init: checkpoint folder whose weights and normalisation the model starts from (same architecture
             and classes; every one of its tensors must fit the model, which may have more layers, e.g. a
             refinement the checkpoint lacks); None: random initialisation.
@@ -133,6 +136,7 @@ class TrainConfig:
     progress: bool = True
     lr_schedule: str = "constant"
     init: Path | None = None
+    keep_epochs: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data", Path(self.data))
@@ -483,6 +487,8 @@ def train_segmenter(config: TrainConfig) -> TrainResult:
             if data_hash is not None:
                 meta["data_manifest_hash"] = data_hash
             save_checkpoint(config.out, model, _finite(meta))
+            if config.keep_epochs:
+                save_checkpoint(config.out / EPOCHS_DIR / f"epoch_{epoch:03d}", model, _finite(meta))
             state = {
                 "config": _config_record(config),
                 "model": model.state_dict(),

@@ -115,8 +115,9 @@ class Simulation:
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
-    def reset(self, pose: Pose2 | None = None) -> None:
-        """Puts the vehicle at ``pose`` (default: the world's start), at rest on the terrain."""
+    def reset(self, pose: Pose2 | None = None, speed_mps: float = 0.0) -> None:
+        """Puts the vehicle at ``pose`` (default: the world's start) on the terrain, settled, then
+        moving forward at ``speed_mps`` [m/s] (chassis and wheels rolling; 0: at rest)."""
         pose = pose or self.world.start
         mujoco.mj_resetData(self.model, self.data)
         cy, sy = math.cos(pose.yaw), math.sin(pose.yaw)
@@ -135,6 +136,12 @@ class Simulation:
         mujoco.mj_step(self.model, self.data, nstep=int(round(SETTLE_S / self.model.opt.timestep)))
         self.data.time = 0.0
         self.apply_action(0.0, 0.0)
+        if speed_mps:
+            fwd = self.data.xmat[self._chassis].reshape(3, 3)[:, 0]
+            v = self._root_qvel
+            self.data.qvel[v : v + 3] = float(speed_mps) * fwd
+            self.data.qvel[self._wheel_dofs] = float(speed_mps) / VEHICLE.wheel_radius_m
+            mujoco.mj_forward(self.model, self.data)
 
     def close(self) -> None:
         if self._renderer is not None:

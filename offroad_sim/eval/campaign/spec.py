@@ -138,6 +138,11 @@ def _stack(raw: Any, i: int, source: str) -> Stack:
     return Stack(name, perception, memory, None if gate is None else float(gate), px)
 
 
+def stack_from_dict(raw: Any, source: str = "stack") -> Stack:
+    """Validates one stack mapping (keys as in a campaign's ``stacks`` entries)."""
+    return _stack(raw, 0, source)
+
+
 def campaign_from_dict(values: Any, source: str = "<dict>") -> CampaignSpec:
     """Validates a campaign mapping (see the module docstring)."""
     if not isinstance(values, dict):

@@ -1,0 +1,1 @@
+"""Braking regression suites: case files, pass criteria, the runner, baselines, JUnit, a pytest plugin."""

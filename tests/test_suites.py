@@ -350,3 +350,20 @@ def test_suite_from_dict_applies_defaults():
     spec = suite_from_dict(TINY)
     assert [c.speed_mps for c in spec.cases] == [4.0, 4.0, 4.0]
     assert spec.cases[2].window_after_m == 2.0 and spec.cases[0].window_after_m == 5.0
+
+
+def test_rough_trail_mud_gives_no_brake_and_a_rock_there_still_stops():
+    """The downhill, rough-trail mud case the old one-step deceleration rule called two phantom brakes
+    (ripple of 2.2 m/s^2 at 7 m/s), and a rock on the same kind of trail, with the shipped model."""
+    spec = load_suite("braking")
+    picked = {"mud_rough_trail_7mps", "rock_rough_trail_5mps"}
+    sub = suite_from_dict({"suite": "rough", "cases": [c.to_dict() for c in spec.cases if c.id in picked]})
+    doc, _ = run_suite(sub, Stack("default", "default"), workers=1, progress=False)
+    by_id = {c["id"]: c for c in doc["cases"]}
+    mud = by_id["mud_rough_trail_7mps"]
+    assert mud["passed"] and mud["measured"]["braking_onsets"] == 0, mud["message"]
+    assert mud["measured"]["min_speed_mps"] > 5.0
+    rock = by_id["rock_rough_trail_5mps"]
+    assert rock["passed"] and rock["measured"]["stopped"] and not rock["measured"]["collision"], rock[
+        "message"
+    ]

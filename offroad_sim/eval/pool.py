@@ -57,6 +57,7 @@ def run_jobs(
     retries: int = 2,
     progress: bool = True,
     desc: str = "episodes",
+    unit: str = "episode",
 ) -> Iterator[tuple[int, Any]]:
     """Yields ``(index into jobs, result)`` as jobs finish, in completion order.
 
@@ -67,7 +68,7 @@ def run_jobs(
         raise InputError(f"--backend: {backend!r} is not allowed; allowed: {', '.join(BACKENDS)}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers: expected a whole number >= 1, got {workers!r}")
-    bar = tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress)
+    bar = tqdm(total=len(jobs), desc=desc, unit=unit, disable=not progress)
     try:
         run = _run_ray if backend == "ray" else _run_local
         for index, result in run(fn, jobs, workers, retries, ray_address):

@@ -214,11 +214,18 @@ def _markdown(doc: dict[str, Any]) -> str:
                      f"{cell(c['collisions_per_km'])} | {cell(c['goal_rate'])} |")  # fmt: skip
     lines += [
         "",
-        "Spearman rho over the checkpoints (hierarchical bootstrap 95 % interval; p from scipy):",
+        "Spearman rho over the checkpoints (hierarchical bootstrap 95 % interval; p from scipy). A",
+        "closed-loop metric that is the same for every checkpoint in a bootstrap sample ranks nothing;",
+        "'reps defined' is the share of replicates where rho exists, and the interval is over those.",
         "",
     ]
     for cname, per in doc["correlations"].items():
-        lines += [f"**{cname}**", "", "| offline metric | rho | 95 % | p |", "|---|---|---|---|"]
+        lines += [
+            f"**{cname}**",
+            "",
+            "| offline metric | rho | 95 % | p | reps defined |",
+            "|---|---|---|---|---|",
+        ]
         for key, v in sorted(
             per.items(), key=lambda kv: -abs(kv[1]["rho"]) if math.isfinite(kv[1]["rho"]) else 0
         ):
@@ -261,7 +268,9 @@ def study_closed_loop(
     slug = {name: name.replace("/", "__") for name, _ in checkpoints}
     jobs = [{"path": path, "data": str(data), "split": split, "out": str(out / "offline" / slug[name])}
             for name, path in checkpoints if not (out / "offline" / slug[name] / "metrics.json").is_file()]  # fmt: skip
-    for _, res in run_jobs(_offline_job, jobs, workers=workers, progress=progress, desc="eval-seg"):
+    for _, res in run_jobs(
+        _offline_job, jobs, workers=workers, progress=progress, desc="eval-seg", unit="checkpoint"
+    ):
         if "error" in res:
             raise RuntimeError(f"eval-seg failed: {res['error']}")
     import json

@@ -149,7 +149,9 @@ def run_suite(
     t0 = time.perf_counter()
     results: list[dict[str, Any] | None] = [None] * len(cases)
     jobs = [{"case": c, "stack": stack} for c in cases]
-    for i, res in run_jobs(case_job, jobs, workers=workers, progress=progress, desc=f"suite {spec.name}"):
+    for i, res in run_jobs(
+        case_job, jobs, workers=workers, progress=progress, desc=f"suite {spec.name}", unit="case"
+    ):
         results[i] = res
     entries, frames = [], {}
     for case, res in zip(cases, results, strict=True):
@@ -187,7 +189,7 @@ def run_suite(
     }
     doc = {
         "suite": spec.name,
-        "source": spec.source,
+        "source": _shown_source(spec.source),
         "quick": quick,
         "stack": {**asdict(stack), "key": stack.key},
         "package_version": __version__,
@@ -201,6 +203,16 @@ def run_suite(
         "timing": {"wall_s": time.perf_counter() - t0, "workers": workers},
     }
     return doc, frames
+
+
+def _shown_source(source: str) -> str:
+    """A shipped suite as ``envs/suites/NAME.yaml`` (wherever the package lies), else the path given."""
+    from offroad_sim.resources import data_dir
+
+    try:
+        return str(Path("envs") / Path(source).resolve().relative_to(data_dir("envs").resolve()))
+    except ValueError:
+        return source
 
 
 def load_results(path: str | Path) -> dict[str, Any]:

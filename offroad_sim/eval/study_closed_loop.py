@@ -230,7 +230,8 @@ def _markdown(doc: dict[str, Any]) -> str:
             per.items(), key=lambda kv: -abs(kv[1]["rho"]) if math.isfinite(kv[1]["rho"]) else 0
         ):
             lines.append(
-                f"| {key} | {v['rho']:+.2f} | [{v['lo']:+.2f}, {v['hi']:+.2f}] | {v['p_value']:.3g} |"
+                f"| {key} | {v['rho']:+.2f} | [{v['lo']:+.2f}, {v['hi']:+.2f}] | {v['p_value']:.3g} "
+                f"| {v['defined_share']:.0%} |"
             )
         lines.append("")
     lines.append("![scatter](scatter.png)\n\n![correlations](correlations.png)\n")

@@ -78,7 +78,8 @@ def test_turning_moves_a_remembered_hazard_to_the_other_side():
         memory.update(frame(free=False), 0.0, 0.3, CFG)
     assert memory.pose[2] == pytest.approx(0.3)
     ((vx, vy, evidence, confirmed),) = memory.remembered_m()
-    assert evidence == 1 and confirmed == 1
+    # Seen as a hazard in the corridor, the cell was given max_evidence (it braked the vehicle).
+    assert evidence == memory.config.max_evidence and confirmed == 1
     assert vy == pytest.approx(-8.1 * math.sin(0.3), abs=0.25)  # now to the right
     assert vx == pytest.approx(8.1 * math.cos(0.3), abs=0.25)
 
@@ -212,3 +213,19 @@ def test_the_video_ground_panel_shows_confirmed_hazards_inside_the_corridor():
         CFG.grid_x_max_m - 4.7
     ) * scale
     assert abs(red[:, 1].mean() - panel.shape[1] / 2) < 0.6 * scale
+
+
+def test_a_hazard_that_brakes_takes_max_evidence_free_views_to_release():
+    """Close up, the model may take a rock for trail in the last frames before it passes under the
+    image; a few such views must not release the brake (rock_on_trail worlds 600 and 624)."""
+    memory = HazardMemory(HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, max_evidence=6))
+    results = [memory.update(frame([(5.1, 0.1)]), 0.0, 0.0, CFG).detected for _ in range(3)]
+    assert results == [False, False, True]  # confirmed at the third view, inside the corridor
+    assert all(memory.update(frame(), 0.0, 0.0, CFG).detected for _ in range(5))
+    assert not memory.update(frame(), 0.0, 0.0, CFG).detected  # the sixth free view releases it
+    # A cell confirmed outside the corridor keeps only the evidence it gathered.
+    far = HazardMemory(HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, max_evidence=6))
+    for _ in range(3):
+        far.update(frame([(14.1, 0.1)]), 0.0, 0.0, CFG)
+    ((_, _, evidence, confirmed),) = far.remembered_m()
+    assert evidence == 3 and confirmed == 1

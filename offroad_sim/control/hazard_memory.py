@@ -15,8 +15,12 @@ rate (what wheel encoders and a gyro give; no global pose is used):
   waiting in front of a rock that the model, up close, takes for trail keeps waiting).
 
 A hazard counts for braking once its cell holds ``confirm_frames`` units, and keeps counting until
-its evidence is gone (hysteresis: a real obstacle whose confidence flickers while the vehicle waits
-in front of it is not released after a few doubtful frames). Hazards are seen from
+its evidence is gone. A confirmed cell seen as a hazard inside the stopping corridor (it brakes
+the vehicle) gets ``max_evidence``, so that releasing the brake takes ``max_evidence`` views of it
+free (hysteresis: a real obstacle whose confidence flickers while the vehicle waits in front
+of it, or that the model takes for trail in the last close-up frames before it passes under the
+image, is not released after a few doubtful frames; released that way, the pilot drove into rocks
+at 1-3 m/s on rock_on_trail worlds 600 and 624). Hazards are seen from
 ``grid_x_max_m`` (15 m) on, far beyond the stopping corridor, so a real obstacle is confirmed long
 before the corridor reaches it, while a label flicker close to the vehicle is not.
 """
@@ -195,10 +199,14 @@ class HazardMemory:
         self._evidence = np.minimum(evidence[keep], cfg.max_evidence)
         self._hit = is_hit[keep]
         self._confirmed = confirmed[keep] | (self._hit & (self._evidence >= cfg.confirm_frames))
-        return self._corridor_hazard(hazard, config)
+        return self._corridor_hazard(hazard, config, hits_now=hit)
 
-    def _corridor_hazard(self, hazard: NearFieldHazard, config: TraversabilityConfig) -> NearFieldHazard:
-        """The nearest confirmed cell inside this frame's corridor."""
+    def _corridor_hazard(
+        self, hazard: NearFieldHazard, config: TraversabilityConfig, hits_now: np.ndarray | None = None
+    ) -> NearFieldHazard:
+        """The nearest confirmed cell inside this frame's corridor. Confirmed cells inside it that hold
+        a hazard cluster in this frame (codes ``hits_now``) get ``max_evidence``: they brake the
+        vehicle, and only that many free views release them."""
         cfg = self.config
         x, y = self._cells_in_vehicle_frame(self._codes[self._confirmed])
         corridor = config.corridor
@@ -211,6 +219,10 @@ class HazardMemory:
         )
         if not np.any(inside):
             return _replace(hazard, math.inf)
+        if hits_now is not None:
+            braking = np.flatnonzero(self._confirmed)[inside]
+            braking = braking[np.isin(self._codes[braking], hits_now)]
+            self._evidence[braking] = cfg.max_evidence
         return _replace(hazard, max(0.0, float(np.min(x[inside])) - front))
 
 

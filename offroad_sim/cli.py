@@ -104,11 +104,8 @@ def _cmd_regress(args: argparse.Namespace) -> int:
         raise InputError("--update-baseline: give the baseline file to write with --baseline FILE")
     spec = load_suite(args.suite)
     raw = {"name": args.stack_name or Path(args.perception).name, "perception": args.perception,
-           "camera_px": args.camera_px}  # fmt: skip
-    if args.hazard_memory is not None:
-        raw["hazard_memory"] = args.hazard_memory
-    if args.hazard_min_confidence is not None:
-        raw["hazard_min_confidence"] = args.hazard_min_confidence
+           "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
+           "hazard_min_confidence": args.hazard_min_confidence}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):

@@ -1,4 +1,5 @@
-"""Atomic file output: every file is written to a temporary sibling, then renamed into place."""
+"""File I/O: atomic output (every file is written to a temporary sibling, then renamed into place)
+and the one YAML reader of the strict input files."""
 
 from __future__ import annotations
 
@@ -19,6 +20,19 @@ def temp_sibling(path: str | Path) -> Path:
     tmp_path = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
     os.close(os.open(tmp_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
     return tmp_path
+
+
+def read_yaml(path: str | Path, error: Callable[[str], Exception], what: str) -> Any:
+    """The parsed YAML of ``path``; ``error(message)`` (naming the file) if unreadable or invalid."""
+    import yaml
+
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise error(f"{path}: cannot read the {what} ({err.strerror})") from None
+    except yaml.YAMLError as err:
+        raise error(f"{path}: not valid YAML: {err}") from None
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

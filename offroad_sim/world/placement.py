@@ -150,15 +150,8 @@ def case_world(
     world = gen.generate_world(sc, seed)
     classes = world.classes.copy()
     mask = world.confounder_mask & np.uint8(~CONFOUNDER_BITS["shadow"] & 0xFF)
-    shadow = np.zeros_like(world.shadow)
     grid = SimpleNamespace(x0=world.x0, y0=world.y0, raster_cell_m=world.raster_cell_m, classes=classes)
-    cast = _ShadowCaster(world, grid)
-    props = [
-        p for p in world.props if p.kind != "tree" or not cast(p, np.zeros_like(mask), np.zeros_like(shadow))
-    ]
-    for prop in props:  # the shadows of the trees kept (none reaches the trail)
-        if prop.kind == "tree":
-            cast(prop, mask, shadow)
+    props, shadow = _trees_off_the_trail(world, grid)
 
     kind = placement.kind
     confounders: list[Confounder] = []
@@ -226,22 +219,27 @@ def _rectangle(cx: float, cy: float, yaw: float, half_along: float, half_across:
     return np.stack([cx + ca * u[:, 0] - sa * u[:, 1], cy + sa * u[:, 0] + ca * u[:, 1]], axis=1)
 
 
-class _ShadowCaster:
-    """Ray-casts one tree's shadow into a mask and shadow raster; returns whether it nears the trail."""
-
-    def __init__(self, world: World, grid: SimpleNamespace) -> None:
-        rc = world.raster_cell_m
-        reach = world.trail.half_width_m + gen.SHADOW_NEAR_TRAIL_M + 1.0
-        self.dist, _ = gen._stamp_distance(
-            world.trail.points, world.x0 + rc / 2, world.y0 + rc / 2, rc, world.classes.shape, reach
-        )
-        self.world, self.grid = world, grid
-        self.terrain = SimpleNamespace(x0=world.x0, y0=world.y0, cell_m=world.cell_m, heights=world.heights)
-
-    def __call__(self, tree: Prop, mask: np.ndarray, shadow: np.ndarray) -> bool:
-        w = self.world
-        near = gen._tree_shadows([tree], w.trail, self.grid, self.dist, mask, shadow, w.sun_dir, self.terrain)
-        return bool(near)
+def _trees_off_the_trail(world: World, grid: SimpleNamespace) -> tuple[list[Prop], np.ndarray]:
+    """The world's props less every tree whose shadow comes near the trail, and the shadow raster
+    of the trees kept (each tree ray-cast once; the kept ones set no confounder bit)."""
+    rc = world.raster_cell_m
+    reach = world.trail.half_width_m + gen.SHADOW_NEAR_TRAIL_M + 1.0
+    dist, _ = gen._stamp_distance(
+        world.trail.points, world.x0 + rc / 2, world.y0 + rc / 2, rc, world.classes.shape, reach
+    )
+    terrain = SimpleNamespace(x0=world.x0, y0=world.y0, cell_m=world.cell_m, heights=world.heights)
+    shadow = np.zeros_like(world.shadow)
+    props = []
+    for prop in world.props:
+        if prop.kind == "tree":
+            own_mask, own_shadow = np.zeros_like(world.confounder_mask), np.zeros_like(shadow)
+            if gen._tree_shadows(
+                [prop], world.trail, grid, dist, own_mask, own_shadow, world.sun_dir, terrain
+            ):
+                continue  # its shadow reaches the trail: the case would not test one thing
+            shadow |= own_shadow
+        props.append(prop)
+    return props, shadow
 
 
 def _solid_props(world: World, placement: Placement) -> list[Prop]:

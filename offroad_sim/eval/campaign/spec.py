@@ -24,9 +24,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from offroad_sim.errors import InputError
+from offroad_sim.io import read_yaml
 
 TOP_KEYS = {"campaign", "scenarios", "seeds", "stacks", "max_steps"}
 STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "camera_px"}
@@ -188,11 +187,4 @@ def campaign_from_dict(values: Any, source: str = "<dict>") -> CampaignSpec:
 
 def load_campaign(path: str | Path) -> CampaignSpec:
     """Reads and validates a campaign YAML file."""
-    path = Path(path)
-    try:
-        values = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise CampaignError(f"{path}: cannot read the campaign file ({err.strerror})") from None
-    except yaml.YAMLError as err:
-        raise CampaignError(f"{path}: not valid YAML: {err}") from None
-    return campaign_from_dict(values, str(path))
+    return campaign_from_dict(read_yaml(path, CampaignError, "campaign file"), str(path))

@@ -76,13 +76,9 @@ class BrakingCase(pytest.Item):
 def _stack(config: pytest.Config):
     from offroad_sim.eval.campaign.spec import stack_from_dict
 
-    raw: dict[str, Any] = {"name": "pytest", "perception": config.getoption("offroad_perception")}
-    for opt, key in (
-        ("offroad_hazard_memory", "hazard_memory"),
-        ("offroad_hazard_min_confidence", "hazard_min_confidence"),
-    ):
-        if config.getoption(opt) is not None:
-            raw[key] = config.getoption(opt)
+    raw = {"name": "pytest", "perception": config.getoption("offroad_perception"),
+           "hazard_memory": config.getoption("offroad_hazard_memory"),
+           "hazard_min_confidence": config.getoption("offroad_hazard_min_confidence")}  # fmt: skip
     return stack_from_dict(raw, "--offroad-perception")
 
 

@@ -29,9 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from offroad_sim.errors import InputError
+from offroad_sim.io import read_yaml
 from offroad_sim.resources import data_dir
 from offroad_sim.world.placement import PLACE_KINDS, SOLID_KINDS, Placement
 
@@ -210,10 +209,4 @@ def load_suite(name_or_path: str | Path) -> SuiteSpec:
                 f"--suite: unknown suite {str(name_or_path)!r}; shipped: {', '.join(list_suites())} (or give a .yaml path)"
             )
         path = shipped
-    try:
-        values = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise SuiteError(f"{path}: cannot read the suite file ({err.strerror})") from None
-    except yaml.YAMLError as err:
-        raise SuiteError(f"{path}: not valid YAML: {err}") from None
-    return suite_from_dict(values, str(path))
+    return suite_from_dict(read_yaml(path, SuiteError, "suite file"), str(path))

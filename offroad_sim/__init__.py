@@ -11,7 +11,23 @@ from gymnasium.envs.registration import WrapperSpec
 from offroad_sim.envs import ENV_ID, TraversalScore
 
 __version__ = "0.1.0"
-__all__ = ["ENV_ID", "TraversalScore", "__version__", "policy_kwargs"]
+__all__ = [
+    "ENV_ID",
+    "ObservationSpec",
+    "SegmentationObservation",
+    "TraversalScore",
+    "VecSegmentation",
+    "__version__",
+    "load_policy",
+    "policy_kwargs",
+]
+# Imported on first use: they pull in torch and stable-baselines3.
+_LAZY = {
+    "ObservationSpec": "offroad_sim.envs.segmentation_obs",
+    "SegmentationObservation": "offroad_sim.envs.segmentation_obs",
+    "VecSegmentation": "offroad_sim.envs.segmentation_obs",
+    "load_policy": "offroad_sim.learn.policy",
+}
 
 
 def policy_kwargs(**options):
@@ -19,6 +35,14 @@ def policy_kwargs(**options):
     from offroad_sim.learn.features import policy_kwargs as make
 
     return make(**options)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'offroad_sim' has no attribute {name!r}")
 
 
 if ENV_ID not in gym.registry:

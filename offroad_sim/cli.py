@@ -45,12 +45,15 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         hazard_min_confidence=args.hazard_min_confidence,
         hazard_memory_frames=args.hazard_memory,
+        policy=args.policy,
+        shield=args.shield,
     )
     outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
     print(
         f"{s['scenario']} seed {s['seed']} ({s['perception']}): {outcome}; {s['distance_m']:.1f} m in {s['time_s']:.1f} s, "
         f"route {s['route_completion']:.0%}, phantom brakes {s['phantom_brakes']}, justified brakes {s['justified_brakes']}, "
         f"collisions {s['collisions']}, missed hazards {s['missed_hazards']}, driving score {s['driving_score']:.2f}"
+        + (f", shield brakes {s['shield_brakes']}" if s["shield"] else "")
     )
     print(f"wrote {', '.join(s['files'])} to {args.out}")
     return 0
@@ -89,6 +92,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         out=args.out,
         hazard_min_confidence=args.hazard_min_confidence,
         hazard_memory_frames=args.hazard_memory,
+        policy=args.policy,
+        shield=args.shield,
     )
     print(json.dumps(result["summary"], indent=2))
     return 0
@@ -103,9 +108,21 @@ def _cmd_regress(args: argparse.Namespace) -> int:
     if args.update_baseline and not args.baseline:
         raise InputError("--update-baseline: give the baseline file to write with --baseline FILE")
     spec = load_suite(args.suite)
-    raw = {"name": args.stack_name or Path(args.perception).name, "perception": args.perception,
+    if args.policy is not None:  # checked here, before any worker starts
+        from offroad_sim.learn.policy import load_policy
+
+        load_policy(args.policy)
+    elif args.shield:
+        raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
+    default_name = Path(args.perception).name
+    if args.policy is not None:
+        default_name = f"policy-{Path(args.policy).name}-on-{default_name}" + (
+            "-shield" if args.shield else ""
+        )
+    raw = {"name": args.stack_name or default_name, "perception": args.perception,
            "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
-           "hazard_min_confidence": args.hazard_min_confidence}  # fmt: skip
+           "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
+           "shield": args.shield}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
@@ -266,6 +283,38 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_policy(args: argparse.Namespace) -> int:
+    from offroad_sim.envs.segmentation_obs import ObservationSpec
+    from offroad_sim.learn.train import TrainConfig, train_policy
+
+    seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
+    scenarios = tuple(s for s in args.scenarios.split(",") if s)
+    from offroad_sim.world import load_scenario
+
+    for name in scenarios:
+        load_scenario(name)  # an unknown scenario fails here, naming it
+    if args.perception != "oracle" and args.perception != "default" and not Path(args.perception).is_dir():
+        raise InputError(f"--perception: {args.perception!r} is not oracle, default or a checkpoint folder")
+    cfg = TrainConfig(
+        out=Path(args.out), algo=args.algo, perception=args.perception, scenarios=scenarios,
+        seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,
+        n_envs=args.n_envs, bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
+        bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
+        seed=args.seed, spec=ObservationSpec(args.size_px, args.frames, args.confidence), workers=args.workers,
+        batched_segmentation=args.segmentation == "batched", resume=args.resume, command="offroad-sim " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line,
+    )  # fmt: skip
+    meta = train_policy(cfg)
+    m = meta["metrics"]
+    print(
+        f"trained {cfg.algo} on {cfg.perception} labels: {meta['training']['env_steps']} RL env steps, "
+        f"{meta['training']['demo_steps']} demonstration steps, {meta['training']['wall_s'] / 60:.1f} min, "
+        f"{meta['training']['cpu_s'] / 3600:.2f} CPU h; held-out seeds {meta['eval_seeds']}: goals "
+        f"{m['successes']}/{m['episodes']}, collisions {m['collisions']}, phantom brakes/km {m['phantom_brakes_per_km']:.2f}"
+    )
+    print(f"wrote the policy to {cfg.out} (model.zip, policy.json, curves.png)")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offroad_sim.eval import bench
 
@@ -295,7 +344,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
-    """The pilot's hazard confidence gate and hazard memory, shared by ``drive`` and ``evaluate``."""
+    """The driver: the pilot's hazard confidence gate and hazard memory, or a policy and its shield;
+    shared by ``drive``, ``evaluate`` and ``regress``."""
+    p.add_argument(
+        "--policy",
+        default=None,
+        metavar="DIR|default",
+        help="drive with a trained policy (a policy folder, or default: the shipped one) instead of the pilot",
+    )
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help="with --policy: the pilot's hazard memory brakes over the policy while a confirmed hazard "
+        "is in the corridor (events shield_brake)",
+    )
     p.add_argument(
         "--hazard-min-confidence",
         type=float,
@@ -542,6 +604,60 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="only the cases marked quick (a representative subset)"
     )
     p.set_defaults(func=_cmd_regress)
+
+    p = sub.add_parser(
+        "train-policy",
+        help="train a driving policy on segmentation observations: behaviour cloning from the pilot, then PPO/SAC",
+    )
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    p.add_argument(
+        "--perception", default="default", help="labels the policy sees: oracle, default or a checkpoint"
+    )
+    p.add_argument(
+        "--scenarios", default="trail_easy,trail_rough", help="comma-separated; env i drives scenario i mod n"
+    )
+    p.add_argument("--seeds", default="1000:1100", help="training world seeds A:B")
+    p.add_argument(
+        "--eval-seeds", default="1100:1103", help="held-out world seeds of the evaluations (disjoint)"
+    )
+    p.add_argument("--timesteps", type=_non_negative_int, default=100_000, help="RL env steps in all")
+    p.add_argument("--n-envs", type=_positive_int, default=2, help="SubprocVecEnv workers")
+    p.add_argument("--out", required=True, help="run folder (also the policy folder at the end)")
+    p.add_argument("--resume", action="store_true", help="go on from the run in --out")
+    p.add_argument(
+        "--bc-episodes",
+        type=_non_negative_int,
+        default=0,
+        help="pilot demonstrations per imitation round (0: no warm start)",
+    )
+    p.add_argument(
+        "--dagger-rounds", type=_non_negative_int, default=0, help="DAgger rounds after the first cloning"
+    )
+    p.add_argument(
+        "--bc-epochs", type=_non_negative_int, default=10, help="behaviour cloning epochs per round"
+    )
+    p.add_argument(
+        "--eval-every",
+        type=_non_negative_int,
+        default=20_000,
+        help="env steps between held-out evaluations (0: none)",
+    )
+    p.add_argument(
+        "--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints"
+    )
+    p.add_argument("--seed", type=_non_negative_int, default=0)
+    p.add_argument("--size-px", type=_positive_int, default=64, help="policy label maps [px] (8..256)")
+    p.add_argument("--frames", type=_positive_int, default=2, help="label maps of history (1..8)")
+    p.add_argument("--confidence", action="store_true", help="add the segmenter's confidence image")
+    p.add_argument("--workers", type=_positive_int, default=2, help="demonstration worker processes")
+    p.add_argument(
+        "--segmentation",
+        choices=("per-env", "batched"),
+        default="per-env",
+        help="RL: each env worker segments its frames, or the main process segments all of a step at once",
+    )
+    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_train_policy)
 
     p = sub.add_parser(
         "bench", help="measure env, closed-loop, render, segmenter and PPO speed; print and write JSON"

@@ -236,6 +236,37 @@ def ppo_env_steps_per_s(
     }
 
 
+def policy_training_env_steps_per_s(
+    perception: str = "oracle", *, batched: bool = True, runtime: str | None = None, timesteps: int = 2048
+) -> dict:
+    """``train-policy``'s PPO (2 SubprocVecEnv workers, 128 px camera, 64 px label maps, 2 frames)
+    on ``perception``'s labels: env steps per second of ``learn`` including rollouts, segmentation,
+    resets and updates, on 8 cached training worlds. ``batched``: segmentation in the main process
+    for both envs at once (``runtime`` ``torch``: one forward pass; ``onnx``: one call per frame);
+    else in each worker."""
+    import tempfile
+
+    from offroad_sim.envs.segmentation_obs import ObservationSpec
+    from offroad_sim.learn.train import TrainConfig, make_vec_env, new_model
+    from offroad_sim.perception.inference import RUNTIME_ENV
+
+    with tempfile.TemporaryDirectory() as tmp, _env_var(RUNTIME_ENV, runtime or "auto"):
+        cfg = TrainConfig(out=Path(tmp), perception=perception, scenarios=("trail_easy",), seeds=(0, 8),
+                          eval_seeds=(8, 9), n_envs=2, spec=ObservationSpec(64, 2), progress=False)  # fmt: skip
+        venv = make_vec_env(cfg, batched=batched)
+        try:
+            model = new_model(cfg, venv)
+            model.tensorboard_log = None
+            model.learn(model.n_steps * cfg.n_envs)  # warm-up: worker start, first worlds, first update
+            t0 = time.perf_counter()
+            model.learn(timesteps, reset_num_timesteps=False)
+            wall = time.perf_counter() - t0
+        finally:
+            venv.close()
+    return {"perception": perception, "batched": batched, "runtime": runtime or "auto", "timesteps": timesteps,
+            "wall_s": wall, "env_steps_per_s": timesteps / wall}  # fmt: skip
+
+
 @contextlib.contextmanager
 def _env_var(name: str, value: str):
     old = os.environ.get(name)
@@ -325,6 +356,7 @@ def run_benchmark(
     loop_default = closed_loop_steps_per_s(scenario, seed, steps=steps, perception="default")
     if quick:
         long_world = ppo = ppo_fresh = None
+        policy_training = {}
     else:
         long_world = {
             "trail_easy": frame_cost_along("trail_easy"),
@@ -334,6 +366,12 @@ def run_benchmark(
         long_world["ratio"] = None if long_ms is None else long_ms / easy_ms
         ppo = ppo_env_steps_per_s()
         ppo_fresh = ppo_env_steps_per_s(world_seeds=None)
+        policy_training = {
+            "oracle": policy_training_env_steps_per_s("oracle"),
+            "default_batched_onnx": policy_training_env_steps_per_s("default", runtime="onnx"),
+            "default_batched_torch": policy_training_env_steps_per_s("default", runtime="torch"),
+            "default_per_env": policy_training_env_steps_per_s("default", batched=False),
+        }
 
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
     carracing = reference["carracing_v3_steps_per_s"]
@@ -351,6 +389,10 @@ def run_benchmark(
         "ppo_2envs_64px_fresh_worlds_env_steps_per_s": None
         if ppo_fresh is None
         else round(ppo_fresh["env_steps_per_s"], 1),
+        **{
+            f"train_policy_{k}_env_steps_per_s": round(v["env_steps_per_s"], 1)
+            for k, v in policy_training.items()
+        },
         "trail_long_frame_cost_ratio": None
         if long_world is None or long_world["ratio"] is None
         else round(long_world["ratio"], 3),
@@ -389,6 +431,7 @@ def run_benchmark(
         "long_world": long_world,
         "ppo": ppo,
         "ppo_fresh_worlds": ppo_fresh,
+        "policy_training": policy_training,
         "summary": summary,
     }
     if out is not None:

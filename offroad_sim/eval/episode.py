@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+from offroad_sim.classes import colorize
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.control.trail_controller import ControllerConfig, TrailController
@@ -23,7 +24,8 @@ from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
 from offroad_sim.errors import InputError
 from offroad_sim.eval.plots import overlay, world_map
 from offroad_sim.io import atomic_write, save_figure, write_json
-from offroad_sim.perception.segmenter import OracleSegmenter, Segmenter
+from offroad_sim.perception.segmenter import Segmenter
+from offroad_sim.perception.segmenter import make_segmenter as segmenter_for
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.hazard import clustered_cells
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
@@ -44,13 +46,7 @@ class EpisodeRecord:
 
 def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
     """``oracle`` (ground truth of the env's current frame), ``default`` or a checkpoint folder."""
-    if perception == "oracle":
-        return OracleSegmenter(lambda: env.unwrapped.frame.labels)
-    if perception != "default" and not Path(perception).is_dir():
-        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
-    from offroad_sim.perception.inference import load_segmenter
-
-    return load_segmenter(perception)
+    return segmenter_for(perception, lambda: env.unwrapped.frame.labels)
 
 
 def pilot_config(hazard_min_confidence: float | None = None) -> TraversabilityConfig:
@@ -311,6 +307,9 @@ def run_driver(
             action = driver.act(env, obs, info)
             before = obs
             obs, _, terminated, truncated, info = env.step(action)
+            own = driver.pop_events() if hasattr(driver, "pop_events") else []
+            if own:  # the driver's own events (a shield's brakes) join the scorer's
+                info["events"] = [*info["events"], *own]
             dt = time.perf_counter() - t0
             steps += 1
             bar.update(1)
@@ -331,8 +330,70 @@ def run_driver(
     if score is None:  # stopped by max_steps or ``until`` before the env's own end
         score = env.get_wrapper_attr("_score")(info, True)
     ended = "time_limit" if truncated or steps >= limit else "until" if stopped else None
-    score = {**score, "driver": driver.name, "termination": info.get("termination") or ended}
+    shield = [e for e in events if e["kind"] == "shield_brake"]
+    score = {**score, "driver": driver.name, "termination": info.get("termination") or ended,
+             "shield_brakes": len(shield), "events": sorted([*score["events"], *shield], key=lambda e: e["t"])}  # fmt: skip
     return EpisodeRecord(score=score, trajectory=np.array(trajectory), events=events, steps=steps)
+
+
+def make_driver(
+    perception: str = "oracle",
+    *,
+    policy: str | None = None,
+    shield: bool = False,
+    hazard_min_confidence: float | None = None,
+    hazard_memory_frames: int | None = None,
+) -> Driver:
+    """The pilot on ``perception``, or with ``policy`` (a folder or ``default``) that policy on it,
+    optionally with the braking shield (whose hazard test takes the pilot's settings).
+
+    Raises:
+        InputError: ``shield`` without a policy, a bad pilot setting or policy folder.
+    """
+    config = pilot_config(hazard_min_confidence)
+    memory = hazard_memory_config(hazard_memory_frames)
+    if policy is None:
+        if shield:
+            raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
+        return PilotDriver(perception, config, memory)
+    from offroad_sim.learn.policy import PolicyDriver
+
+    return PolicyDriver(policy, perception, shield=shield, config=config, memory=memory)
+
+
+def _annotate_policy(step, obs_rgb: np.ndarray, info: dict[str, Any], chase: np.ndarray | None) -> np.ndarray:
+    """Video frame of a policy: camera with the segmentation overlay, the policy's input (its label
+    maps, oldest left, at their own resolution scaled up), chase view."""
+    h, w = obs_rgb.shape[:2]
+    scale = PANEL_PX / h
+    camera = cv2.resize(overlay(obs_rgb, step.segmentation.labels, 0.4), (int(w * scale), PANEL_PX),
+                        interpolation=cv2.INTER_NEAREST)  # fmt: skip
+    maps = step.observation["labels"]
+    side = PANEL_PX // 2 if len(maps) > 1 else PANEL_PX
+    small = [cv2.resize(colorize(m), (side, side), interpolation=cv2.INTER_NEAREST) for m in maps]
+    rows = [np.concatenate(small[i : i + 2], axis=1) for i in range(0, len(small), 2)]
+    width = max(r.shape[1] for r in rows)
+    inputs = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0))) for r in rows])
+    inputs = (
+        inputs[:PANEL_PX]
+        if len(inputs) >= PANEL_PX
+        else np.pad(inputs, ((0, PANEL_PX - len(inputs)), (0, 0), (0, 0)))
+    )
+    steer, tb = (float(v) for v in step.action)
+    text = f"{info['speed_mps']:4.1f} m/s steer {steer:+.2f} {'brake' if tb < 0 else 'thr'} {abs(tb):.2f}"
+    if step.shield_braking:
+        text += " SHIELD"
+    cv2.putText(
+        camera, text, (6, PANEL_PX - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA
+    )
+    braking = tb < BRAKE_COMMAND_THRESHOLD
+    kinds = {e["kind"] for e in info.get("events", [])}
+    lamp = (255, 0, 255) if "phantom_brake" in kinds else (255, 40, 40) if braking else (60, 60, 60)
+    cv2.circle(camera, (camera.shape[1] - 18, 18), 11, lamp, -1)
+    panels = [camera, inputs]
+    if chase is not None:
+        panels.append(cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX)))
+    return np.concatenate(panels, axis=1)
 
 
 def run_episode(
@@ -347,16 +408,21 @@ def run_episode(
     env_kwargs: dict[str, Any] | None = None,
     hazard_min_confidence: float | None = None,
     hazard_memory_frames: int | None = None,
+    policy: str | None = None,
+    shield: bool = False,
+    driver: Driver | None = None,
 ) -> EpisodeRecord:
-    """Drives one episode with the pilot (through :func:`run_driver`) and returns its record.
+    """Drives one episode (through :func:`run_driver`) and returns its record.
 
-    ``hazard_min_confidence`` overrides the pilot's confidence gate on hazard pixels
+    The driver is ``driver`` if given, else :func:`make_driver`: the pilot, or ``policy`` (with the
+    ``shield``). ``hazard_min_confidence`` overrides the pilot's confidence gate on hazard pixels
     (``TraversabilityConfig.hazard_min_confidence``; 0 counts every predicted hazard pixel).
     ``hazard_memory_frames`` sets the views a hazard needs before the pilot brakes for it
     (``HazardMemoryConfig.confirm_frames``; 0: no memory, the per-frame hazard test).
     """
-    config = pilot_config(hazard_min_confidence)
-    memory = hazard_memory_config(hazard_memory_frames)
+    if driver is None:
+        driver = make_driver(perception, policy=policy, shield=shield, hazard_min_confidence=hazard_min_confidence,
+                             hazard_memory_frames=hazard_memory_frames)  # fmt: skip
     env = gym.make(
         ENV_ID,
         scenario=scenario,
@@ -366,15 +432,18 @@ def run_episode(
         render_mode="rgb_array" if video else None,
         **(env_kwargs or {}),
     )
-    driver = PilotDriver(perception, config, memory)
     frames: list[np.ndarray] = []
 
     def record(view: StepView) -> None:
-        if video:
-            step = driver.last_step
+        if not video:
+            return
+        step, chase = driver.last_step, env.render()
+        if isinstance(driver, PilotDriver):
             frames.append(
-                _annotate(step, view.obs_before["rgb"], view.info, env.render(), config, driver.pilot.memory)
+                _annotate(step, view.obs_before["rgb"], view.info, chase, driver.config, driver.pilot.memory)
             )
+        else:
+            frames.append(_annotate_policy(step, view.obs_before["rgb"], view.info, chase))
 
     try:
         rec = run_driver(
@@ -383,12 +452,16 @@ def run_episode(
         )  # fmt: skip
     finally:
         env.close()
+    config = pilot_config(hazard_min_confidence)
+    memory = hazard_memory_config(hazard_memory_frames)
     rec.score = {
         **rec.score,
         "scenario": scenario,
         "seed": seed,
         "world_fingerprint": env.unwrapped.world.fingerprint(),
         "perception": perception,
+        "policy": policy,
+        "shield": shield,
         **pilot_settings(config, memory),
     }
     rec.video_frames = frames
@@ -422,8 +495,11 @@ def drive(
     max_steps: int | None = None,
     hazard_min_confidence: float | None = None,
     hazard_memory_frames: int | None = None,
+    policy: str | None = None,
+    shield: bool = False,
 ) -> dict[str, Any]:
-    """Drives one episode and writes ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
+    """Drives one episode (the pilot, or ``policy`` with or without the ``shield``) and writes
+    ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
     from offroad_sim.world import generate_world
 
     out = Path(out_dir)
@@ -436,11 +512,14 @@ def drive(
         max_steps=max_steps,
         hazard_min_confidence=hazard_min_confidence,
         hazard_memory_frames=hazard_memory_frames,
+        policy=policy,
+        shield=shield,
     )
     world = generate_world(scenario, seed)
     s = rec.score
+    who = perception if policy is None else f"policy {policy}{' + shield' if shield else ''} on {perception}"
     title = (
-        f"{world.scenario.name} seed {seed}, {perception}: {'goal reached' if s['success'] else s['termination']}, "
+        f"{world.scenario.name} seed {seed}, {who}: {'goal reached' if s['success'] else s['termination']}, "
         f"{s['distance_m']:.0f} m, {s['phantom_brakes']} phantom brakes, {s['collisions']} collisions"
     )
     save_figure(

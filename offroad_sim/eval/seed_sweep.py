@@ -10,6 +10,7 @@ from tqdm import tqdm
 
 from offroad_sim.eval.episode import (
     hazard_memory_config,
+    make_driver,
     pilot_config,
     pilot_settings,
     run_episode,
@@ -26,16 +27,22 @@ def run_campaign(
     out: str | Path | None = None,
     hazard_min_confidence: float | None = None,
     hazard_memory_frames: int | None = None,
+    policy: str | None = None,
+    shield: bool = False,
 ) -> dict[str, Any]:
     """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``.
 
-    ``hazard_min_confidence``, ``hazard_memory_frames``: see :func:`offroad_sim.eval.episode.run_episode`.
+    ``hazard_min_confidence``, ``hazard_memory_frames``, ``policy``, ``shield``: see
+    :func:`offroad_sim.eval.episode.run_episode`.
     """
     seeds = list(seeds)
-    # Checked before the first drive.
+    # Checked before the first drive; one driver (its segmenter, its policy) for every episode.
     settings = pilot_settings(pilot_config(hazard_min_confidence), hazard_memory_config(hazard_memory_frames))
+    settings.update(policy=policy, shield=shield)
+    driver = make_driver(perception, policy=policy, shield=shield, hazard_min_confidence=hazard_min_confidence,
+                         hazard_memory_frames=hazard_memory_frames)  # fmt: skip
     scores = []
-    for seed in tqdm(seeds, desc=f"{scenario} ({perception})", unit="episode"):
+    for seed in tqdm(seeds, desc=f"{scenario} ({driver.name})", unit="episode"):
         rec = run_episode(
             scenario,
             seed,
@@ -43,6 +50,9 @@ def run_campaign(
             progress=False,
             hazard_min_confidence=hazard_min_confidence,
             hazard_memory_frames=hazard_memory_frames,
+            policy=policy,
+            shield=shield,
+            driver=driver,
         )
         scores.append({k: v for k, v in rec.score.items() if k != "events"} | {"events": rec.events})
     result = {

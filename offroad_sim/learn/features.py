@@ -2,8 +2,9 @@
 
 SB3 treats a ``uint8`` image space as brightness: ``normalize_images=True`` divides it by 255, and its
 CNNs read the ids 0..7 as grey levels. Label maps are categorical, so this extractor turns each
-class id into a one-hot channel (``num_classes`` per stacked frame) and runs a small CNN; any other
-``Box`` keys of a ``Dict`` space (e.g. ``state``) are flattened and concatenated. Pass
+class id into a one-hot channel (``num_classes`` per stacked frame) and runs a small CNN; a
+``confidence`` image (uint8, probability x 255) joins the CNN's input as channels scaled to [0, 1];
+any other ``Box`` keys of a ``Dict`` space (e.g. ``state``) are flattened and concatenated. Pass
 :func:`policy_kwargs` to the policy: it also switches SB3's division off (``normalize_images=False``),
 without which the ids would arrive as fractions of 1/255 and one-hot to class 0.
 
@@ -24,6 +25,7 @@ from torch import nn
 from offroad_sim.classes import NUM_CLASSES
 
 LABEL_KEY = "labels"
+CONFIDENCE_KEY = "confidence"  # an optional (K, H, W) uint8 image of probabilities x 255
 
 
 def _label_layout(space: gym.spaces.Box) -> tuple[int, int, int, bool]:
@@ -39,11 +41,13 @@ def _label_layout(space: gym.spaces.Box) -> tuple[int, int, int, bool]:
 class _LabelCNN(nn.Module):
     """One-hot class ids -> three strided convolutions -> flattened features."""
 
-    def __init__(self, frames: int, height: int, width: int, num_classes: int, channels: int) -> None:
+    def __init__(
+        self, frames: int, height: int, width: int, num_classes: int, channels: int, extra_channels: int = 0
+    ) -> None:
         super().__init__()
         self.num_classes = num_classes
         self.net = nn.Sequential(
-            nn.Conv2d(frames * num_classes, channels, kernel_size=4, stride=4),
+            nn.Conv2d(frames * num_classes + extra_channels, channels, kernel_size=4, stride=4),
             nn.ReLU(),
             nn.Conv2d(channels, 2 * channels, kernel_size=3, stride=2, padding=1),
             nn.ReLU(),
@@ -52,15 +56,17 @@ class _LabelCNN(nn.Module):
             nn.Flatten(),
         )
         with torch.no_grad():
-            self.out_dim = int(self.net(torch.zeros(1, frames * num_classes, height, width)).shape[1])
+            probe = torch.zeros(1, frames * num_classes + extra_channels, height, width)
+            self.out_dim = int(self.net(probe).shape[1])
 
-    def forward(self, ids: torch.Tensor) -> torch.Tensor:  # (B, K, H, W) class ids as floats
+    def forward(self, ids: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
+        """``ids`` (B, K, H, W) class ids as floats; ``extra`` (B, E, H, W) float channels or None."""
         b, k, h, w = ids.shape
         # One-hot by comparison, straight to float32 (F.one_hot's int64 tensor is 2x the memory and
         # slower); the ids arrive as exact small integers (uint8 observations cast to float).
         classes = torch.arange(self.num_classes, dtype=ids.dtype, device=ids.device).view(1, 1, -1, 1, 1)
-        onehot = (ids.unsqueeze(2) == classes).to(torch.float32)
-        return self.net(onehot.view(b, k * self.num_classes, h, w))
+        onehot = (ids.unsqueeze(2) == classes).to(torch.float32).view(b, k * self.num_classes, h, w)
+        return self.net(onehot if extra is None else torch.cat([onehot, extra], dim=1))
 
 
 class ClassIdExtractor(BaseFeaturesExtractor):
@@ -87,19 +93,29 @@ class ClassIdExtractor(BaseFeaturesExtractor):
                     f"a Dict observation needs a {LABEL_KEY!r} key, got {list(observation_space)}"
                 )
             label_space = observation_space[LABEL_KEY]
-            self._vector_keys = [k for k in observation_space.spaces if k != LABEL_KEY]
+            self._confidence = CONFIDENCE_KEY in observation_space.spaces
+            self._vector_keys = [k for k in observation_space.spaces if k not in (LABEL_KEY, CONFIDENCE_KEY)]
             extra = sum(int(np.prod(observation_space[k].shape)) for k in self._vector_keys)
         else:
-            label_space, self._vector_keys, extra = observation_space, [], 0
+            label_space, self._vector_keys, extra, self._confidence = observation_space, [], 0, False
         frames, height, width, self._channel_first = _label_layout(label_space)
-        self.cnn = _LabelCNN(frames, height, width, num_classes, channels)
+        extra_channels = 0
+        if self._confidence:
+            conf_shape = observation_space[CONFIDENCE_KEY].shape
+            if len(conf_shape) != 3 or tuple(conf_shape[1:]) != (height, width):
+                raise ValueError(
+                    f"{CONFIDENCE_KEY!r} must be (E, {height}, {width}) like the labels, got {conf_shape}"
+                )
+            extra_channels = int(conf_shape[0])
+        self.cnn = _LabelCNN(frames, height, width, num_classes, channels, extra_channels)
         self.head = nn.Sequential(nn.Linear(self.cnn.out_dim + extra, features_dim), nn.ReLU())
 
     def forward(self, observations: Any) -> torch.Tensor:
         ids = observations[LABEL_KEY] if isinstance(observations, dict) else observations
         if not self._channel_first:
             ids = ids.permute(0, 3, 1, 2)
-        parts = [self.cnn(ids)] + [observations[k].flatten(1).float() for k in self._vector_keys]
+        extra = observations[CONFIDENCE_KEY].float() / 255.0 if self._confidence else None
+        parts = [self.cnn(ids, extra)] + [observations[k].flatten(1).float() for k in self._vector_keys]
         return self.head(torch.cat(parts, dim=1))
 
 

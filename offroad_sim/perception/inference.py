@@ -165,6 +165,19 @@ class TorchSegmenter(_CheckpointSegmenter):
         labels = self._to_ycor[probs.argmax(dim=0).numpy()]
         return Segmentation(labels=labels, probabilities=np.ascontiguousarray(probs.permute(1, 2, 0).numpy()))
 
+    def predict_batch(self, frames: np.ndarray) -> list[Segmentation]:
+        """:meth:`predict` for (N, H, W, 3) uint8 frames in one forward pass (same results per frame)."""
+        frames = np.asarray(frames)
+        if frames.ndim != 4 or frames.shape[3] != 3 or frames.dtype != np.uint8:
+            raise ValueError(f"expected N x H x W x 3 uint8 RGB frames, got {frames.dtype} {frames.shape}")
+        probs = torch.softmax(forward_frames(self.model, frames, self.normalization, self.input_size), dim=1)
+        labels = self._to_ycor[probs.argmax(dim=1).numpy()]
+        hwc = probs.permute(0, 2, 3, 1).numpy()
+        return [
+            Segmentation(labels=labels[i], probabilities=np.ascontiguousarray(hwc[i]))
+            for i in range(len(hwc))
+        ]
+
 
 @dataclass(frozen=True, eq=False)
 class RuntimeSegmentation(Segmentation):

@@ -60,3 +60,32 @@ class OracleSegmenter:
         if labels.shape != rgb.shape[:2]:
             raise ValueError(f"oracle labels {labels.shape} do not match the frame {rgb.shape[:2]}")
         return Segmentation(labels=labels)
+
+
+def make_segmenter(perception: str, truth: Callable[[], np.ndarray]) -> Segmenter:
+    """The segmenter named by a ``--perception`` value: ``oracle`` (``truth()``, the current frame's
+    ground truth), ``default`` (the shipped model) or a checkpoint folder.
+
+    Raises:
+        InputError: anything else (CheckpointError, an InputError, for a broken folder).
+    """
+    from pathlib import Path
+
+    from offroad_sim.errors import InputError
+
+    if perception == "oracle":
+        return OracleSegmenter(truth)
+    if perception != "default" and not Path(perception).is_dir():
+        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
+    from offroad_sim.perception.inference import load_segmenter
+
+    return load_segmenter(perception)
+
+
+def predict_batch(segmenter: Segmenter, frames: np.ndarray) -> list[Segmentation]:
+    """Segments (N, H, W, 3) uint8 frames: one batched forward pass where the segmenter has
+    ``predict_batch`` (the torch runtime), else one ``predict`` per frame."""
+    batched = getattr(segmenter, "predict_batch", None)
+    if batched is not None:
+        return batched(frames)
+    return [segmenter.predict(f) for f in frames]

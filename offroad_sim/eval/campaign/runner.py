@@ -33,6 +33,8 @@ EPISODE_COLUMNS = {
     "scenario": "string",
     "seed": "int64",
     "perception": "string",
+    "policy": "string",  # a policy folder or default; null for the pilot
+    "shield": "bool",
     "hazard_memory_frames": "int64",
     "hazard_min_confidence": "float64",
     "camera_px": "int64",
@@ -51,6 +53,7 @@ EPISODE_COLUMNS = {
     "justified_brakes": "int64",
     "collisions": "int64",
     "missed_hazards": "int64",
+    "shield_brakes": "int64",
     "mean_speed_mps": "float64",
     "driving_score": "float64",
     "wall_s": "float64",
@@ -104,6 +107,8 @@ def drive_job(job: dict[str, Any]) -> dict[str, Any]:
         progress=False,
         hazard_min_confidence=stack.hazard_min_confidence,
         hazard_memory_frames=stack.hazard_memory,
+        policy=stack.policy,
+        shield=stack.shield,
     )
     path = rec.trajectory[
         np.r_[np.arange(0, len(rec.trajectory) - 1, TRAJECTORY_STEP), len(rec.trajectory) - 1]
@@ -123,6 +128,8 @@ def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dic
         scenario=job["scenario"],
         seed=int(job["seed"]),
         perception=stack.perception,
+        policy=stack.policy,
+        shield=stack.shield,
         camera_px=stack.camera_px,
         error=result.get("error"),
     )

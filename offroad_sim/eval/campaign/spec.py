@@ -28,7 +28,7 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import read_yaml
 
 TOP_KEYS = {"campaign", "scenarios", "seeds", "stacks", "max_steps"}
-STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "camera_px"}
+STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "camera_px", "policy", "shield"}
 
 
 class CampaignError(InputError):
@@ -37,14 +37,16 @@ class CampaignError(InputError):
 
 @dataclass(frozen=True)
 class Stack:
-    """A named driver configuration: the pilot with a segmenter and its settings.
+    """A named driver configuration: the pilot, or a trained policy, on a segmenter, with its settings.
 
     Attributes:
         name: unique within a campaign.
         perception: ``oracle``, ``default`` or a checkpoint folder.
-        hazard_memory: views a hazard needs before the pilot brakes (None: the pilot's default).
-        hazard_min_confidence: the pilot's hazard confidence gate (None: default).
+        hazard_memory: views a hazard needs before the pilot (or the shield) brakes (None: default).
+        hazard_min_confidence: the pilot's (or the shield's) hazard confidence gate (None: default).
         camera_px: forward camera size [px].
+        policy: a policy folder or ``default`` drives instead of the pilot (None: the pilot).
+        shield: the braking shield guards the policy.
     """
 
     name: str
@@ -52,10 +54,16 @@ class Stack:
     hazard_memory: int | None = None
     hazard_min_confidence: float | None = None
     camera_px: int = 128
+    policy: str | None = None
+    shield: bool = False
 
     def settings(self) -> dict[str, Any]:
-        """Everything that changes how the stack drives (the name does not)."""
-        return {k: v for k, v in asdict(self).items() if k != "name"}
+        """Everything that changes how the stack drives (the name does not). A pilot stack leaves
+        out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
+        out = {k: v for k, v in asdict(self).items() if k != "name"}
+        if self.policy is None and not self.shield:
+            del out["policy"], out["shield"]
+        return out
 
     @property
     def key(self) -> str:
@@ -134,7 +142,17 @@ def _stack(raw: Any, i: int, source: str) -> Stack:
         raise _fail(
             source, f"{where}.camera_px", f"expected a whole number of pixels in 16..1024, got {px!r}"
         )
-    return Stack(name, perception, memory, None if gate is None else float(gate), px)
+    policy = raw.get("policy")
+    if policy is not None and (
+        not isinstance(policy, str) or (policy != "default" and not Path(policy).is_dir())
+    ):
+        raise _fail(source, f"{where}.policy", f"expected default or a policy folder, got {policy!r}")
+    shield = raw.get("shield", False)
+    if not isinstance(shield, bool):
+        raise _fail(source, f"{where}.shield", f"expected true or false, got {shield!r}")
+    if shield and policy is None:
+        raise _fail(source, f"{where}.shield", "the braking shield guards a policy: give policy too")
+    return Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield)
 
 
 def stack_from_dict(raw: Any, source: str = "stack") -> Stack:

@@ -42,6 +42,7 @@ def _group(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "justified_brakes": sum(r["justified_brakes"] for r in ok),
         "collisions": sum(r["collisions"] for r in ok),
         "missed_hazards": sum(r["missed_hazards"] for r in ok),
+        "shield_brakes": sum(r.get("shield_brakes") or 0 for r in ok),  # runs before policies: none
         "mean_speed_mps": 1000.0 * km / time_s if time_s > 0 else math.nan,
     }
 
@@ -99,7 +100,7 @@ def _tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str
                     f"{g['goals']} ({_fmt(g['goal_rate'])}; {_ci(lo, hi)})", _fmt(g["route_completion_mean"]),
                     _fmt(g["distance_km"]), f"{g['phantom_brakes']}: {_fmt(r['rate'])} ({_ci(r['lo'], r['hi'])})",
                     causes, str(g["justified_brakes"]), str(g["collisions"]), str(g["missed_hazards"]),
-                    _fmt(g["mean_speed_mps"])])  # fmt: skip
+                    str(g["shield_brakes"]), _fmt(g["mean_speed_mps"])])  # fmt: skip
     cmp_rows = []
     for c in summary["comparisons"]:
         rr, gd = c["phantom_brake_rate_ratio"], c["goal_rate_difference"]
@@ -109,7 +110,7 @@ def _tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str
     return [
         ("Per stack and scenario (95 % intervals: Wilson for goals, exact Poisson for phantom brakes per km)",
          ["stack", "scenario", "episodes", "goals (rate, CI)", "route", "km", "phantom brakes: per km (CI)",
-          "causes", "justified", "collisions", "missed", "speed m/s"], per),
+          "causes", "justified", "collisions", "missed", "shield brakes", "speed m/s"], per),
         ("Stack against the first stack (phantom brakes: rate ratio, exact conditional test; goals: difference, score test)",
          ["stacks", "scenario", "phantom rate ratio (CI)", "p", "goal rate difference (CI)", "p"], cmp_rows),
     ]  # fmt: skip

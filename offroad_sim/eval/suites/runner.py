@@ -43,12 +43,13 @@ def _env(camera_px: int):
 
 
 def _driver(stack: Stack):
-    from offroad_sim.eval.episode import PilotDriver, hazard_memory_config, pilot_config
+    from offroad_sim.eval.episode import make_driver
 
     key = f"driver/{stack.key}"
     if key not in _WORKER:
-        config = pilot_config(stack.hazard_min_confidence)
-        _WORKER[key] = PilotDriver(stack.perception, config, hazard_memory_config(stack.hazard_memory))
+        _WORKER[key] = make_driver(stack.perception, policy=stack.policy, shield=stack.shield,
+                                   hazard_min_confidence=stack.hazard_min_confidence,
+                                   hazard_memory_frames=stack.hazard_memory)  # fmt: skip
     return _WORKER[key]
 
 

@@ -1,0 +1,258 @@
+"""Warm start from the pilot: demonstrations, DAgger and behaviour cloning (a short torch loop).
+
+The expert is the pilot on oracle labels (always at hand in a simulator). It drives, or labels the
+states a learner drives into (DAgger: the learner acts with probability ``1 - beta``), while the
+observation recorded is the *policy's* (label maps from the policy's perception, state), so a policy
+cloned on predicted labels learns to act on what it will see. Every episode runs through the one
+episode runner (:func:`~offroad_sim.eval.episode.run_driver`) in the campaigns' worker pool.
+
+No maintained imitation library fits the pinned versions here (``imitation`` 1.x pins Gymnasium
+0.29 and SB3 2.2), so behaviour cloning is a few lines of torch on the SB3 policy itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from offroad_sim.envs.segmentation_obs import (
+    ObservationSpec,
+    PolicyObservation,
+    check_dict_space,
+    resolve_segmenter,
+    segment,
+)
+from offroad_sim.io import atomic_write
+from offroad_sim.learn.policy import LoadedPolicy, load_policy
+
+GAMMA = 0.99  # discount of the value targets (PPO's default)
+
+
+@dataclass
+class Demonstrations:
+    """Observation/expert-action pairs and the discounted return from each step (value targets).
+
+    Attributes:
+        obs: ``{key: (N, ...) array}`` in the policy's observation layout.
+        actions: (N, 2) float32 expert actions.
+        returns: (N,) float32 discounted return of the env's reward from each step.
+        episode: (N,) int32 episode index of each pair.
+    """
+
+    obs: dict[str, np.ndarray]
+    actions: np.ndarray
+    returns: np.ndarray
+    episode: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    @classmethod
+    def concat(cls, parts: list[Demonstrations]) -> Demonstrations:
+        parts = [p for p in parts if len(p)]
+        offset, episodes = 0, []
+        for p in parts:
+            episodes.append(p.episode + offset)
+            offset += int(p.episode.max()) + 1
+        return cls(
+            obs={k: np.concatenate([p.obs[k] for p in parts]) for k in parts[0].obs},
+            actions=np.concatenate([p.actions for p in parts]),
+            returns=np.concatenate([p.returns for p in parts]),
+            episode=np.concatenate(episodes).astype(np.int32),
+        )
+
+    def save(self, path: str | Path) -> Path:
+        arrays = {f"obs_{k}": v for k, v in self.obs.items()}
+        return atomic_write(
+            path,
+            lambda p: np.savez_compressed(
+                p.open("wb"), actions=self.actions, returns=self.returns, episode=self.episode, **arrays
+            ),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Demonstrations:
+        with np.load(path) as z:
+            obs = {k[4:]: z[k] for k in z.files if k.startswith("obs_")}
+            return cls(obs, z["actions"], z["returns"], z["episode"])
+
+
+def discounted(rewards: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
+    """Discounted return from each step of one episode."""
+    out = np.zeros(len(rewards), np.float32)
+    acc = 0.0
+    for i in range(len(rewards) - 1, -1, -1):
+        acc = float(rewards[i]) + gamma * acc
+        out[i] = acc
+    return out
+
+
+class ImitationDriver:
+    """Drives with the expert (oracle pilot) or, with probability ``1 - beta`` per step, the learner,
+    and records the policy observation with the expert's action at every step."""
+
+    def __init__(
+        self, spec: ObservationSpec, perception: str, learner: LoadedPolicy | None = None,
+        beta: float = 1.0, seed: int = 0,
+    ) -> None:  # fmt: skip
+        from offroad_sim.eval.episode import PilotDriver
+
+        self.spec, self.learner, self.beta = spec, learner, beta
+        self.name = f"imitation/{perception}/beta{beta:g}"
+        self.expert = PilotDriver("oracle")
+        self.segmenter = resolve_segmenter(perception)
+        self._rng = np.random.default_rng(seed)
+        self.builder: PolicyObservation | None = None
+        self.obs: list[dict[str, np.ndarray]] = []
+        self.actions: list[np.ndarray] = []
+
+    def reset(self, env: gym.Env) -> None:
+        self.expert.reset(env)
+        self.builder = PolicyObservation(self.spec, check_dict_space(env.observation_space, "demonstrations"))
+        self.obs, self.actions = [], []
+
+    def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        seg = segment(self.segmenter, obs)
+        pobs = self.builder.reset(seg, obs["state"]) if not self.obs else self.builder.step(seg, obs["state"])
+        expert = np.asarray(self.expert.act(env, obs, info), np.float32)
+        self.obs.append(pobs)
+        self.actions.append(expert)
+        if self.learner is not None and self._rng.random() >= self.beta:
+            return self.learner.act(pobs)
+        return expert
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def demo_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One demonstration episode (runs in a pool worker): ``scenario``, ``seed``, ``perception``,
+    ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``."""
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.eval.episode import run_driver
+
+    px = job["camera_px"]
+    env_key = f"env/{job['scenario']}/{px}"
+    if env_key not in _WORKER:
+        _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
+                                    camera_height=px)  # fmt: skip
+    learner = None
+    if job["learner"] is not None:
+        key = f"learner/{job['learner']}"
+        if key not in _WORKER:
+            _WORKER[key] = load_policy(job["learner"])
+        learner = _WORKER[key]
+    driver = ImitationDriver(ObservationSpec.from_dict(job["spec"]), job["perception"], learner, job["beta"],
+                             seed=job["seed"])  # fmt: skip
+    rewards: list[float] = []
+    rec = run_driver(_WORKER[env_key], driver, seed=job["seed"],
+                     on_step=lambda v: rewards.append(float(sum(v.info["reward_info"].values()))))  # fmt: skip
+    obs = {k: np.stack([o[k] for o in driver.obs]) for k in driver.obs[0]}
+    return {"obs": obs, "actions": np.stack(driver.actions), "returns": discounted(np.array(rewards)),
+            "score": rec.score}  # fmt: skip
+
+
+def collect(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[Demonstrations, list[dict]]:
+    """Runs demonstration jobs in the worker pool; returns the pairs and each episode's score.
+
+    Raises:
+        RuntimeError: a job failed (its error is in the message).
+    """
+    from offroad_sim.eval.pool import run_jobs
+
+    results: dict[int, dict] = {}
+    for i, res in run_jobs(demo_job, jobs, workers=workers, desc=desc):
+        if "error" in res:
+            raise RuntimeError(f"demonstration {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
+        results[i] = res
+    parts = [
+        Demonstrations(r["obs"], r["actions"], r["returns"], np.zeros(len(r["actions"]), np.int32))
+        for _, r in sorted(results.items())
+    ]
+    return Demonstrations.concat(parts), [r["score"] for _, r in sorted(results.items())]
+
+
+def _tensors(obs: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:
+    return {k: torch.as_tensor(v[idx]) for k, v in obs.items()}
+
+
+def _predict(model, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """(mean action, value or None) of an SB3 PPO or SAC policy, with gradients."""
+    policy = model.policy
+    if hasattr(policy, "mlp_extractor"):  # PPO's ActorCriticPolicy
+        features = policy.extract_features(obs)
+        if isinstance(features, tuple):
+            latent_pi, latent_vf = (
+                policy.mlp_extractor.forward_actor(features[0]),
+                policy.mlp_extractor.forward_critic(features[1]),
+            )
+        else:
+            latent_pi, latent_vf = policy.mlp_extractor(features)
+        return policy.action_net(latent_pi), policy.value_net(latent_vf).squeeze(-1)
+    return policy.actor(obs, deterministic=True), None  # SAC: the squashed mean action
+
+
+def behaviour_clone(
+    model, demos: Demonstrations, *, epochs: int = 10, batch_size: int = 256, lr: float = 3e-4,
+    value_coef: float = 0.05, val_fraction: float = 0.1, seed: int = 0, progress: bool = True,
+) -> list[dict[str, float]]:  # fmt: skip
+    """Fits the policy's mean action to the expert's (MSE) and, for PPO, its value to the returns.
+
+    Episodes are split into train and validation (``val_fraction``); returns per epoch
+    ``{"epoch", "train_action_mse", "val_action_mse", "train_value_mse"}``.
+    """
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    episodes = np.unique(demos.episode)
+    val_eps = (
+        rng.choice(episodes, size=max(1, int(len(episodes) * val_fraction)), replace=False)
+        if len(episodes) > 1
+        else []
+    )
+    is_val = np.isin(demos.episode, val_eps)
+    train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    actions = torch.as_tensor(demos.actions)
+    returns = torch.as_tensor(demos.returns)
+    policy = model.policy
+    params = [p for n, p in policy.named_parameters() if n != "log_std"]
+    opt = torch.optim.Adam(params, lr=lr)
+    history = []
+    policy.set_training_mode(True)
+    for epoch in tqdm(range(epochs), desc="behaviour cloning", unit="epoch", disable=not progress):
+        order = rng.permutation(train_idx)
+        a_sum = v_sum = 0.0
+        for start in range(0, len(order), batch_size):
+            idx = order[start : start + batch_size]
+            mean, value = _predict(model, _tensors(demos.obs, idx))
+            a_loss = torch.mean((mean - actions[idx]) ** 2)
+            v_loss = torch.mean((value - returns[idx]) ** 2) if value is not None else torch.zeros(())
+            loss = a_loss + value_coef * v_loss
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 1.0)
+            opt.step()
+            a_sum += a_loss.item() * len(idx)
+            v_sum += v_loss.item() * len(idx)
+        history.append({"epoch": epoch + 1, "train_action_mse": a_sum / max(len(train_idx), 1),
+                        "val_action_mse": action_mse(model, demos, val_idx), "train_value_mse": v_sum / max(len(train_idx), 1)})  # fmt: skip
+    policy.set_training_mode(False)
+    return history
+
+
+def action_mse(model, demos: Demonstrations, idx: np.ndarray, batch_size: int = 1024) -> float:
+    """Mean squared error of the policy's mean action against the expert's on ``idx`` (nan if empty)."""
+    if len(idx) == 0:
+        return float("nan")
+    total = 0.0
+    with torch.no_grad():
+        for start in range(0, len(idx), batch_size):
+            part = idx[start : start + batch_size]
+            mean, _ = _predict(model, _tensors(demos.obs, part))
+            total += float(torch.sum((mean.clamp(-1, 1) - torch.as_tensor(demos.actions[part])) ** 2)) / 2
+    return total / len(idx)

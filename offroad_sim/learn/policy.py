@@ -1,0 +1,272 @@
+"""Trained policies as drivers: the policy folder, :func:`load_policy`, :class:`PolicyDriver` and the
+braking shield.
+
+A policy folder holds ``model.zip`` (a stable-baselines3 save), ``policy.json`` (algorithm,
+observation spec, the perception it was trained on, training budget, metrics, the command that made
+it) and a card. ``default`` is the shipped policy, ``policies/policy_default``.
+
+The shield (``shield=True``): the pilot's traversability estimate and hazard memory run beside the
+policy on the same segmentation; while they hold a confirmed hazard in the stopping corridor the
+throttle is replaced by the pilot's brake. Each override that begins is a ``shield_brake`` event,
+counted as ``shield_brakes`` in the score; the scorer still judges every braking onset, so a shield
+brake with a clear corridor is also a phantom brake.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
+from offroad_sim.control.pilot import Pilot
+from offroad_sim.envs.segmentation_obs import (
+    ObservationSpec,
+    PolicyObservation,
+    check_dict_space,
+    resolve_segmenter,
+    segment,
+)
+from offroad_sim.errors import InputError
+from offroad_sim.io import temp_sibling, write_json
+from offroad_sim.perception.segmenter import Segmentation
+from offroad_sim.resources import data_dir
+from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
+
+DEFAULT_POLICY = "policy_default"  # folder of the shipped policy under policies/
+MODEL_FILE = "model.zip"
+META_FILE = "policy.json"
+ALGORITHMS = ("ppo", "sac")
+POLICY_FORMAT = 1
+
+
+class PolicyError(InputError):
+    """A policy folder that cannot be driven; the message names the folder, file and field."""
+
+
+@dataclass
+class LoadedPolicy:
+    """A policy ready to act.
+
+    Attributes:
+        model: the stable-baselines3 model (PPO or SAC).
+        spec: what it sees.
+        meta: its ``policy.json`` (empty for a model still in training).
+        name: folder name.
+    """
+
+    model: Any
+    spec: ObservationSpec
+    meta: dict[str, Any]
+    name: str
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The deterministic action for one observation, clipped to [-1, 1]."""
+        action, _ = self.model.predict(obs, deterministic=True)
+        return np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
+
+
+def policy_dir(path_or_default: str | Path) -> Path:
+    """The folder named by ``--policy`` (``default``: the shipped policy)."""
+    if str(path_or_default) == "default":
+        return data_dir("policies") / DEFAULT_POLICY
+    return Path(path_or_default)
+
+
+def algorithm_class(name: str):
+    """The SB3 class of ``ppo`` or ``sac``."""
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[name]
+
+
+def read_policy_meta(folder: Path) -> dict[str, Any]:
+    """``policy.json`` of a policy folder, checked.
+
+    Raises:
+        PolicyError: a missing folder or file, bad JSON, or a bad field (named).
+    """
+    if not folder.is_dir():
+        raise PolicyError(f"--policy: {folder} is not a folder (give a policy folder or 'default')")
+    meta_path = folder / META_FILE
+    for path in (meta_path, folder / MODEL_FILE):
+        if not path.is_file():
+            raise PolicyError(f"--policy: {folder} is not a policy folder: {path.name} is missing")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise PolicyError(f"{meta_path}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise PolicyError(f"{meta_path}: expected a JSON object")
+    if meta.get("format") != POLICY_FORMAT:
+        raise PolicyError(f"{meta_path}: format: expected {POLICY_FORMAT}, got {meta.get('format')!r}")
+    if meta.get("algorithm") not in ALGORITHMS:
+        raise PolicyError(
+            f"{meta_path}: algorithm: expected one of {', '.join(ALGORITHMS)}, got {meta.get('algorithm')!r}"
+        )
+    try:
+        ObservationSpec.from_dict(meta.get("observation"), str(meta_path))
+    except InputError as exc:
+        raise PolicyError(str(exc)) from None
+    return meta
+
+
+def load_policy(path_or_default: str | Path = "default") -> LoadedPolicy:
+    """Loads a policy folder (or ``default``) for driving.
+
+    Raises:
+        PolicyError: see :func:`read_policy_meta`; also a ``model.zip`` that does not load or whose
+            observation space differs from the one ``policy.json`` describes.
+    """
+    folder = policy_dir(path_or_default)
+    meta = read_policy_meta(folder)
+    spec = ObservationSpec.from_dict(meta["observation"])
+    try:
+        model = algorithm_class(meta["algorithm"]).load(folder / MODEL_FILE, device="cpu")
+    except Exception as exc:  # a corrupt zip, a foreign pickle: the user's file, not our bug
+        raise PolicyError(f"{folder / MODEL_FILE}: cannot load a {meta['algorithm']} model ({exc})") from None
+    check_spaces(model.observation_space, spec.space(), folder / MODEL_FILE)
+    return LoadedPolicy(model, spec, meta, folder.name)
+
+
+def save_policy(folder: str | Path, model, meta: dict[str, Any]) -> Path:
+    """Writes a policy folder: ``model.zip`` (``model.save``) and ``policy.json``, each atomically.
+    ``meta`` needs at least ``format``, ``algorithm`` and ``observation`` (see :func:`read_policy_meta`)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = temp_sibling(folder / MODEL_FILE)  # its name ends in .zip, so SB3 writes exactly there
+    model.save(str(tmp))
+    os.replace(tmp, folder / MODEL_FILE)
+    write_json(folder / META_FILE, meta)
+    return folder
+
+
+def check_spaces(model_space: gym.Space, expected: gym.Space, where: Any) -> None:
+    """Raises PolicyError when a model's observation space is not ``expected`` (keys, shapes, dtypes)."""
+
+    def layout(space: gym.Space) -> dict[str, tuple]:
+        return {k: (tuple(s.shape), str(s.dtype)) for k, s in getattr(space, "spaces", {"": space}).items()}
+
+    got, want = layout(model_space), layout(expected)
+    if got != want:
+        raise PolicyError(f"{where}: the model's observation {got} does not match policy.json's {want}")
+
+
+class _GivenSegmentation:
+    """A segmenter that returns the segmentation it was handed (the shield reuses the policy's)."""
+
+    name = "given"
+
+    def __init__(self) -> None:
+        self.current: Segmentation | None = None
+
+    def predict(self, rgb: np.ndarray) -> Segmentation:
+        return self.current
+
+
+class BrakingShield:
+    """The pilot's hazard test and memory beside a policy: brakes while a confirmed hazard is in the
+    stopping corridor (see the module docstring)."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        config: TraversabilityConfig = DEFAULT_CONFIG,
+        memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+    ) -> None:
+        self._given = _GivenSegmentation()
+        self.pilot = Pilot(self._given, env.unwrapped.camera, config=config, memory=memory,
+                           dt_s=env.unwrapped.control_dt)  # fmt: skip
+        self.active = False
+
+    def reset(self) -> None:
+        self.pilot.reset()
+        self.active = False
+
+    def brake(
+        self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any], seg: Segmentation
+    ) -> float | None:
+        """The brake command (< 0) while a confirmed hazard is in the corridor, else None."""
+        self._given.current = seg
+        step = self.pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth,
+                               yaw_rate_rps=float(obs["state"][1]))  # fmt: skip
+        self.active = bool(step.estimate.hazard.detected)
+        return float(min(step.decision.throttle_brake, -1.0)) if self.active else None
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyStep:
+    """What one policy step produced (for videos and failure pictures)."""
+
+    action: np.ndarray
+    segmentation: Segmentation
+    observation: dict[str, np.ndarray]
+    shield_braking: bool
+
+
+class PolicyDriver:
+    """A trained policy (optionally with the braking shield) as a :class:`~offroad_sim.eval.episode.Driver`.
+
+    Args:
+        policy: a policy folder, ``default``, or a :class:`LoadedPolicy`.
+        perception: the segmenter in front of it: ``oracle``, ``default`` or a checkpoint folder.
+        shield: add the braking shield.
+        config, memory: the shield's traversability settings and hazard memory.
+    """
+
+    def __init__(
+        self,
+        policy: str | Path | LoadedPolicy = "default",
+        perception: str = "default",
+        shield: bool = False,
+        config: TraversabilityConfig = DEFAULT_CONFIG,
+        memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+    ) -> None:
+        self.policy = policy if isinstance(policy, LoadedPolicy) else load_policy(policy)
+        self.perception, self.use_shield = perception, shield
+        self.config, self.memory_config = config, memory
+        self.name = f"policy/{self.policy.name}/{perception}" + ("+shield" if shield else "")
+        self.segmenter = resolve_segmenter(perception)
+        self.shield: BrakingShield | None = None
+        self.builder: PolicyObservation | None = None
+        self.last_step: PolicyStep | None = None
+        self._events: list[dict[str, Any]] = []
+
+    def reset(self, env: gym.Env) -> None:
+        self.builder = PolicyObservation(
+            self.policy.spec, check_dict_space(env.observation_space, "--policy")
+        )
+        if self.use_shield:
+            if self.shield is None:
+                self.shield = BrakingShield(env, self.config, self.memory_config)
+            self.shield.reset()
+        self.last_step, self._events = None, []
+
+    def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        seg = segment(self.segmenter, obs)
+        first = self.last_step is None
+        pobs = self.builder.reset(seg, obs["state"]) if first else self.builder.step(seg, obs["state"])
+        action = self.policy.act(pobs)
+        braking = False
+        if self.shield is not None:
+            was_active = self.shield.active
+            brake = self.shield.brake(env, obs, info, seg)
+            if brake is not None:
+                braking = True
+                action[1] = min(float(action[1]), brake)
+                if not was_active:
+                    self._events.append({"kind": "shield_brake", "t": round(float(info["time_s"]), 3),
+                                         "x": float(info["x"]), "y": float(info["y"]),
+                                         "speed_mps": float(info["speed_mps"])})  # fmt: skip
+        self.last_step = PolicyStep(action, seg, pobs, braking)
+        return action
+
+    def pop_events(self) -> list[dict[str, Any]]:
+        """The driver's own events since the last call (``shield_brake``)."""
+        events, self._events = self._events, []
+        return events

@@ -1,0 +1,385 @@
+"""``offroad-sim train-policy``: behaviour cloning from the pilot (with DAgger rounds), then PPO or SAC
+on segmentation observations, with checkpoints, resume, TensorBoard and held-out evaluations.
+
+Layout of ``OUT``::
+
+    demos/round_K.npz        demonstrations of each imitation round (kept: a resume skips them)
+    bc/                      the policy after behaviour cloning (a drivable policy folder)
+    checkpoints/latest.zip   the RL model, written atomically every --checkpoint-every steps
+    best/                    the policy with the best held-out evaluation so far
+    model.zip, policy.json   the final policy (a policy folder)
+    evals.jsonl              every held-out evaluation (goal rate, phantom brakes per km, collisions)
+    train_state.json         progress, wall and CPU time, the command
+    monitor*.csv, tb/        VecMonitor episodes (a file per resumed segment) and TensorBoard logs
+    curves.png               training curves
+
+RL workers are SubprocVecEnv (spawn) processes. By default each worker segments its own frames
+(:class:`~offroad_sim.envs.segmentation_obs.SegmentationObservation`, ONNX Runtime, one thread);
+``--segmentation batched`` renders in the workers and segments all frames of a step in the main
+process (:class:`~offroad_sim.envs.segmentation_obs.VecSegmentation`). On 2 cores the per-worker way
+is faster: ``offroad-sim bench`` measures both (``docs/performance.md``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from offroad_sim.envs.segmentation_obs import ObservationSpec
+from offroad_sim.errors import InputError
+from offroad_sim.io import save_figure, temp_sibling, write_json
+from offroad_sim.learn.features import policy_kwargs
+from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, collect
+from offroad_sim.learn.policy import (
+    ALGORITHMS,
+    MODEL_FILE,
+    POLICY_FORMAT,
+    LoadedPolicy,
+    algorithm_class,
+    save_policy,
+)
+
+PPO_CONFIG = {"n_steps": 512, "batch_size": 256, "n_epochs": 4, "learning_rate": 1e-4, "gamma": 0.99,
+              "gae_lambda": 0.95, "clip_range": 0.1, "ent_coef": 0.0, "max_grad_norm": 0.5}  # fmt: skip
+SAC_CONFIG = {"buffer_size": 50_000, "batch_size": 256, "learning_rate": 3e-4, "learning_starts": 1_000,
+              "train_freq": 4, "gradient_steps": 1}  # fmt: skip
+LOG_STD_INIT = -1.2  # PPO's initial action noise: std 0.3 of the [-1, 1] range
+
+
+@dataclass
+class TrainConfig:
+    """A training run (the CLI's flags)."""
+
+    out: Path
+    algo: str = "ppo"
+    perception: str = "default"
+    scenarios: tuple[str, ...] = ("trail_easy", "trail_rough")
+    seeds: tuple[int, int] = (1000, 1100)
+    eval_seeds: tuple[int, int] = (1100, 1103)
+    timesteps: int = 100_000
+    n_envs: int = 2
+    bc_episodes: int = 0
+    dagger_rounds: int = 0
+    bc_epochs: int = 10
+    eval_every: int = 20_000
+    checkpoint_every: int = 10_000
+    seed: int = 0
+    spec: ObservationSpec = field(default_factory=ObservationSpec)
+    workers: int = 2
+    camera_px: int = 128
+    batched_segmentation: bool = False  # segment in the main process (one batch) instead of in each worker
+    resume: bool = False
+    progress: bool = True
+    command: str = ""
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGORITHMS:
+            raise InputError(f"--algo: {self.algo!r} is not allowed; allowed: {', '.join(ALGORITHMS)}")
+        a, b = self.seeds
+        c, d = self.eval_seeds
+        if max(a, c) < min(b, d):
+            raise InputError(f"--eval-seeds {c}:{d} overlap the training --seeds {a}:{b}")
+        for name in ("timesteps", "bc_episodes", "dagger_rounds", "bc_epochs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise InputError(f"--{name.replace('_', '-')}: expected a whole number >= 0, got {v!r}")
+        if self.dagger_rounds and not self.bc_episodes:
+            raise InputError("--dagger-rounds: needs --bc-episodes > 0 (DAgger starts from a cloned policy)")
+        if self.n_envs < 1:
+            raise InputError(f"--n-envs: expected a whole number >= 1, got {self.n_envs!r}")
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children (the env workers once closed)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def make_vec_env(cfg: TrainConfig, batched: bool = True):
+    """SubprocVecEnv (spawn) of ``dict`` envs, env i on scenario i mod len(scenarios), on the training
+    seeds, monitored. ``batched``: the frames of a step are segmented together in the main process
+    (:class:`VecSegmentation`); else each worker segments its own (:class:`SegmentationObservation`)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.envs.segmentation_obs import SegmentationObservation, VecSegmentation
+    from offroad_sim.eval.pool import WORKER_ENV
+
+    def factory(scenario: str):
+        def make():
+            os.environ.update(WORKER_ENV)
+            torch.set_num_threads(1)
+            env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=cfg.camera_px,
+                           camera_height=cfg.camera_px, world_seeds=cfg.seeds, cached_worlds=8)  # fmt: skip
+            return env if batched else SegmentationObservation(env, cfg.perception, cfg.spec)
+
+        return make
+
+    venv = SubprocVecEnv([factory(cfg.scenarios[i % len(cfg.scenarios)]) for i in range(cfg.n_envs)],
+                         start_method="spawn")  # fmt: skip
+    venv.seed(cfg.seed)
+    segment = len(list(cfg.out.glob("monitor*.csv")))  # a resumed run starts a file of its own
+    venv = VecMonitor(
+        venv, filename=str(cfg.out / ("monitor.csv" if segment == 0 else f"monitor_{segment}.csv"))
+    )
+    return VecSegmentation(venv, cfg.perception, cfg.spec) if batched else venv
+
+
+def new_model(cfg: TrainConfig, venv):
+    cls = algorithm_class(cfg.algo)
+    kwargs = dict(PPO_CONFIG) if cfg.algo == "ppo" else dict(SAC_CONFIG)
+    extra = {"log_std_init": LOG_STD_INIT} if cfg.algo == "ppo" else {}
+    return cls("MultiInputPolicy", venv, policy_kwargs=policy_kwargs(**extra), seed=cfg.seed, verbose=0,
+               device="cpu", tensorboard_log=str(cfg.out / "tb"), **kwargs)  # fmt: skip
+
+
+def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: dict | None = None) -> dict:
+    """The ``policy.json`` of a policy folder written by this run."""
+    return {
+        "format": POLICY_FORMAT,
+        "algorithm": cfg.algo,
+        "stage": stage,
+        "observation": cfg.spec.to_dict(),
+        "perception": cfg.perception,
+        "scenarios": list(cfg.scenarios),
+        "train_seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
+        "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
+        "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
+        "training": {k: state.get(k) for k in ("env_steps", "demo_steps", "wall_s", "cpu_s", "bc")},
+        "metrics": metrics or {},
+        "command": cfg.command,
+    }
+
+
+def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
+    """Held-out evaluation in this process: the model drives every scenario on the eval seeds; the
+    summary of :func:`~offroad_sim.eval.episode.summarize` plus ``goal_rate``."""
+    from offroad_sim.eval.episode import run_episode, summarize
+    from offroad_sim.learn.policy import PolicyDriver
+
+    loaded = LoadedPolicy(model, cfg.spec, {}, "training")
+    scores = []
+    jobs = [(s, seed) for s in cfg.scenarios for seed in range(*cfg.eval_seeds)]
+    for scenario, seed in tqdm(jobs, desc="held-out eval", unit="episode", disable=not progress, leave=False):
+        driver = PolicyDriver(loaded, cfg.perception)
+        rec = run_episode(scenario, seed, driver=driver, camera_px=cfg.camera_px, progress=False)
+        scores.append(rec.score)
+    summary = summarize(scores)
+    summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)
+    summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in scores]))
+    return {k: v for k, v in summary.items()}
+
+
+def _rank(metrics: dict[str, Any]) -> tuple:
+    """Better is: more goals, fewer collisions, fewer phantom brakes per km, more completion."""
+    return (metrics["successes"], -metrics["collisions"], -metrics["phantom_brakes_per_km"],
+            metrics["mean_route_completion"])  # fmt: skip
+
+
+class _State:
+    """``train_state.json``: survives a resume."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+        self.data.setdefault("wall_s", 0.0)
+        self.data.setdefault("cpu_s", 0.0)
+        self.data.setdefault("env_steps", 0)
+        self.data.setdefault("demo_steps", 0)
+        self._t0, self._c0 = time.perf_counter(), _cpu_s()
+
+    def save(self, **updates: Any) -> None:
+        now, cpu = time.perf_counter(), _cpu_s()
+        self.data["wall_s"] += now - self._t0
+        self.data["cpu_s"] += cpu - self._c0
+        self._t0, self._c0 = now, cpu
+        self.data.update(updates)
+        write_json(self.path, self.data)
+
+
+def _imitation(cfg: TrainConfig, model, state: _State) -> None:
+    """Demonstrations by the oracle pilot, behaviour cloning, DAgger rounds; writes ``OUT/bc``."""
+    train_seeds = np.arange(*cfg.seeds)
+    rng = np.random.default_rng(cfg.seed)
+    rounds = []
+    for k in range(cfg.dagger_rounds + 1):
+        path = cfg.out / "demos" / f"round_{k}.npz"
+        beta = 1.0 if k == 0 else 0.5**k  # the learner drives more each round
+        seeds = rng.choice(train_seeds, size=cfg.bc_episodes, replace=len(train_seeds) < cfg.bc_episodes)
+        if not path.exists():
+            jobs = [{"scenario": cfg.scenarios[i % len(cfg.scenarios)], "seed": int(s), "perception": cfg.perception,
+                     "spec": cfg.spec.to_dict(), "learner": None if k == 0 else str(cfg.out / "bc"), "beta": beta,
+                     "camera_px": cfg.camera_px} for i, s in enumerate(seeds)]  # fmt: skip
+            demos, scores = collect(jobs, cfg.workers, f"demonstrations round {k} (beta {beta:g})")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            demos.save(path)
+            state.data["demo_steps"] += len(demos)
+        rounds.append(Demonstrations.load(path))
+        data = Demonstrations.concat(rounds)
+        history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress)
+        metrics = evaluate(model, cfg, progress=cfg.progress)
+        bc = {"rounds": k + 1, "pairs": len(data), "history": history, "eval": metrics}
+        state.save(bc=bc)
+        save_policy(cfg.out / "bc", model, policy_meta(cfg, state.data, f"bc_round_{k}", metrics))
+        tqdm.write(f"imitation round {k}: {len(data)} pairs, val action MSE {history[-1]['val_action_mse']:.4f}, "
+                   f"held-out goals {metrics['successes']}/{metrics['episodes']}, collisions {metrics['collisions']}, "
+                   f"phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
+    state.save(bc_done=True)
+
+
+def _callback(cfg: TrainConfig, state: _State, total: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Periodic(BaseCallback):
+        """Progress bar, atomic checkpoints and held-out evaluations (logged to TensorBoard)."""
+
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{cfg.algo} training", unit="step",
+                            disable=not cfg.progress, mininterval=1.0)  # fmt: skip
+            self.last_ckpt = self.last_eval = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.model.n_envs)
+            if self.num_timesteps - self.last_ckpt >= cfg.checkpoint_every:
+                self._checkpoint()
+            if cfg.eval_every and self.num_timesteps - self.last_eval >= cfg.eval_every:
+                self._evaluate()
+            return True
+
+        def _checkpoint(self) -> None:
+            self.last_ckpt = self.num_timesteps
+            path = cfg.out / "checkpoints" / "latest.zip"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = temp_sibling(path)
+            self.model.save(str(tmp))
+            os.replace(tmp, path)
+            state.save(env_steps=int(self.num_timesteps))
+
+        def _evaluate(self) -> None:
+            self.last_eval = self.num_timesteps
+            metrics = evaluate(self.model, cfg)
+            for key in (
+                "goal_rate",
+                "phantom_brakes_per_km",
+                "collisions",
+                "mean_route_completion",
+                "mean_speed_mps",
+            ):
+                self.logger.record(f"eval/{key}", metrics[key])
+            record = {"env_steps": int(self.num_timesteps), **metrics}
+            with (cfg.out / "evals.jsonl").open("a") as fh:
+                fh.write(json.dumps(record) + "\n")
+            best = state.data.get("best")
+            if best is None or _rank(metrics) > _rank(best):
+                state.save(best=record)
+                save_policy(cfg.out / "best", self.model, policy_meta(cfg, state.data, "best", metrics))
+            tqdm.write(f"eval at {self.num_timesteps}: goals {metrics['successes']}/{metrics['episodes']}, "
+                       f"collisions {metrics['collisions']}, phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+            self._checkpoint()
+
+    return Periodic()
+
+
+def train_policy(cfg: TrainConfig) -> dict[str, Any]:
+    """Runs (or resumes) a training run; returns the final ``policy.json``."""
+    from offroad_sim.learn.policy import check_spaces
+
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    state = _State(cfg.out / "train_state.json")
+    if state.data.get("config") and not cfg.resume:
+        raise InputError(
+            f"--out: {cfg.out} holds a training run; pass --resume to go on or pick a new folder"
+        )
+    state.save(config={"algo": cfg.algo, "perception": cfg.perception, "scenarios": list(cfg.scenarios),
+                       "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
+                       "seed": cfg.seed}, command=cfg.command)  # fmt: skip
+    torch.manual_seed(cfg.seed)
+    venv = make_vec_env(cfg, batched=cfg.batched_segmentation)
+    try:
+        latest = cfg.out / "checkpoints" / "latest.zip"
+        if cfg.resume and latest.exists():
+            model = algorithm_class(cfg.algo).load(latest, env=venv, device="cpu",
+                                                   tensorboard_log=str(cfg.out / "tb"))  # fmt: skip
+            check_spaces(model.observation_space, cfg.spec.space(), latest)
+        else:
+            model = new_model(cfg, venv)
+            if cfg.bc_episodes and not state.data.get("bc_done"):
+                _imitation(cfg, model, state)
+            elif cfg.bc_episodes:  # resumed after imitation, before the first RL checkpoint
+                model.set_parameters(str(cfg.out / "bc" / MODEL_FILE), device="cpu")
+        remaining = max(0, cfg.timesteps - int(model.num_timesteps))
+        if remaining:
+            model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,
+                        tb_log_name=cfg.algo)  # fmt: skip
+        state.save(env_steps=int(model.num_timesteps))
+    finally:
+        venv.close()
+    state.save()  # the closed workers' CPU time is in RUSAGE_CHILDREN now
+    metrics = evaluate(model, cfg, progress=cfg.progress)
+    state.save(final=metrics)
+    meta = policy_meta(cfg, state.data, "final", metrics)
+    save_policy(cfg.out, model, meta)
+    plot_curves(cfg.out)
+    return meta
+
+
+def _tb_scalars(tb_dir: Path, tag: str) -> list[tuple[int, float]]:
+    """(step, value) of a TensorBoard scalar over every run folder under ``tb_dir``, by step."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    points: dict[int, float] = {}
+    for run in sorted(p for p in tb_dir.glob("*") if p.is_dir()):
+        acc = EventAccumulator(str(run))
+        acc.Reload()
+        if tag in acc.Tags().get("scalars", []):
+            points.update({e.step: e.value for e in acc.Scalars(tag)})
+    return sorted(points.items())
+
+
+def plot_curves(out: Path) -> Path:
+    """``curves.png``: the RL episode return (TensorBoard's ``rollout/ep_rew_mean``) and every
+    held-out evaluation, behaviour cloning alone drawn at 0 RL steps."""
+    import matplotlib.pyplot as plt
+
+    state = json.loads((out / "train_state.json").read_text()) if (out / "train_state.json").exists() else {}
+    evals = (
+        [json.loads(ln) for ln in (out / "evals.jsonl").read_text().splitlines()]
+        if (out / "evals.jsonl").exists()
+        else []
+    )
+    bc = (state.get("bc") or {}).get("eval")
+    points = ([{"env_steps": 0, **bc}] if bc else []) + evals
+    if state.get("final"):
+        points.append({"env_steps": state.get("env_steps", 0), **state["final"]})
+    points = sorted({p["env_steps"]: p for p in points}.values(), key=lambda p: p["env_steps"])
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
+    returns = _tb_scalars(out / "tb", "rollout/ep_rew_mean") if (out / "tb").is_dir() else []
+    if returns:
+        axes[0].plot(*zip(*returns, strict=True))
+    axes[0].set(title="RL: mean episode return (last 100)", xlabel="RL env steps")
+    x = [p["env_steps"] for p in points]
+    for ax, keys, title in (
+        (axes[1], ("goal_rate", "mean_route_completion"), "held-out goals"),
+        (axes[2], ("phantom_brakes_per_km", "collisions"), "held-out braking"),
+        (axes[3], ("mean_speed_mps",), "held-out mean speed [m/s]"),
+    ):
+        for key in keys:
+            ax.plot(x, [p[key] for p in points], "o-", label=key.replace("_", " "))
+        ax.set(title=title, xlabel="RL env steps (0: behaviour cloning alone)")
+        ax.legend(fontsize=8)
+    axes[1].set_ylim(-0.05, 1.05)
+    fig.tight_layout()
+    return save_figure(out / "curves.png", fig)

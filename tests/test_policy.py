@@ -182,12 +182,16 @@ def test_ppo_on_segmentation_observations_save_load_round_trip(tmp_path):
     env.close()
 
 
-def test_behaviour_cloning_lowers_its_loss_on_a_fixed_batch():
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_behaviour_cloning_lowers_its_loss_on_a_fixed_batch(algo):
     from offroad_sim.learn.imitation import Demonstrations, action_mse, behaviour_clone
+    from offroad_sim.learn.policy import algorithm_class
 
     spec = ObservationSpec(size_px=16, frames=1)
     env = SegmentationObservation(dict_env(), "oracle", spec)
-    model = PPO("MultiInputPolicy", env, policy_kwargs=offroad_sim.policy_kwargs(), seed=0, device="cpu")
+    extra = {"buffer_size": 100} if algo == "sac" else {}
+    model = algorithm_class(algo)("MultiInputPolicy", env, policy_kwargs=offroad_sim.policy_kwargs(), seed=0,
+                                  device="cpu", **extra)  # fmt: skip
     rng = np.random.default_rng(0)
     n = 256
     labels = rng.integers(0, 8, (n, 1, 16, 16)).astype(np.uint8)

@@ -323,6 +323,13 @@ def test_a_campaign_stack_takes_a_policy_and_keeps_pilot_keys(tmp_path):
     stack = stack_from_dict({"name": "pol", "perception": "oracle", "policy": str(folder), "shield": True})
     assert stack.policy == str(folder) and stack.shield
     assert stack.key != stack_from_dict({"name": "pol", "perception": "oracle", "policy": str(folder)}).key
+    # Retrained in place (new weights, same path): another stack.
+    before = stack.key
+    constant_policy(folder, ObservationSpec(size_px=16, frames=1), steer=0.2, throttle=0.5)
+    assert (
+        stack_from_dict({"name": "pol", "perception": "oracle", "policy": str(folder), "shield": True}).key
+        != before
+    )
     # A pilot stack's key is what it was before policies existed (runs on disk stay resumable).
     assert "policy" not in Stack("d", "default").settings()
     with pytest.raises(InputError, match="shield"):
@@ -381,3 +388,19 @@ def test_rl_zoo3_trains_with_the_shipped_hyperparameter_file(tmp_path):
     assert saved, list(tmp_path.rglob("*"))
     model = PPO.load(saved[0], device="cpu")
     assert set(model.observation_space.spaces) == {"labels", "state"}
+
+
+def test_a_campaign_drives_a_policy_with_the_shield_and_records_its_columns(tmp_path):
+    from offroad_sim.eval.campaign import run_campaign_dir
+    from offroad_sim.eval.campaign.runner import read_run
+    from offroad_sim.eval.campaign.spec import campaign_from_dict
+
+    folder = constant_policy(tmp_path / "p", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.5)
+    spec = campaign_from_dict({"campaign": "pol", "scenarios": ["trail_easy"], "seeds": "0:1", "max_steps": 8,
+                               "stacks": [{"name": "pol", "perception": "oracle", "policy": str(folder),
+                                           "shield": True, "camera_px": 64}]})  # fmt: skip
+    result = run_campaign_dir(spec, tmp_path / "run", workers=1, progress=False)
+    assert result["errors"] == 0 and result["episodes"] == 1
+    row = read_run(tmp_path / "run")[0].to_pylist()[0]
+    assert row["policy"] == str(folder) and row["shield"] is True and row["shield_brakes"] == 0
+    assert row["steps"] == 8

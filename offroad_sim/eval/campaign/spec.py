@@ -18,6 +18,7 @@ Every error names the file, the key (``stacks[2].hazard_memory``) and what is al
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
@@ -63,12 +64,32 @@ class Stack:
         out = {k: v for k, v in asdict(self).items() if k != "name"}
         if self.policy is None and not self.shield:
             del out["policy"], out["shield"]
+        else:  # the weights, not only the path: a policy retrained in place is another stack
+            out["policy_sha256"] = _policy_digest(self.policy)
         return out
 
     @property
     def key(self) -> str:
         """Short SHA-256 of :meth:`settings`."""
         return hashlib.sha256(json.dumps(self.settings(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _policy_digest(policy: str | None) -> str | None:
+    """SHA-256 (16 hex digits) of a policy folder's ``model.zip``, or None when it is absent."""
+    if policy is None:
+        return None
+    from offroad_sim.learn.policy import MODEL_FILE, policy_dir
+
+    path = policy_dir(policy) / MODEL_FILE
+    if not path.is_file():
+        return None
+    stat = path.stat()
+    return _file_digest(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, _mtime_ns: int, _size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)

@@ -286,6 +286,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from offroad_sim.envs.segmentation_obs import ObservationSpec
     from offroad_sim.learn.train import TrainConfig, train_policy
+    from offroad_sim.perception.segmenter import check_perception
 
     seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
     scenarios = tuple(s for s in args.scenarios.split(",") if s)
@@ -293,8 +294,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
     for name in scenarios:
         load_scenario(name)  # an unknown scenario fails here, naming it
-    if args.perception != "oracle" and args.perception != "default" and not Path(args.perception).is_dir():
-        raise InputError(f"--perception: {args.perception!r} is not oracle, default or a checkpoint folder")
+    check_perception(args.perception)  # before any worker starts
     cfg = TrainConfig(
         out=Path(args.out), algo=args.algo, perception=args.perception, scenarios=scenarios,
         seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,

@@ -114,6 +114,7 @@ class PolicyObservation:
         self._rows = nearest_index(frame_hw[0], spec.size_px)[:, None]
         self._cols = nearest_index(frame_hw[1], spec.size_px)[None, :]
         self._history = np.zeros((spec.frames, spec.size_px, spec.size_px), np.uint8)
+        self._started = False
 
     def _parts(self, seg: Segmentation, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         labels = np.asarray(seg.labels)[self._rows, self._cols]
@@ -133,7 +134,17 @@ class PolicyObservation:
         """The first observation of an episode: the history filled with its first frame."""
         labels, extra = self._parts(seg, state)
         self._history[:] = labels
+        self._started = True
         return {"labels": self._history.copy(), **extra}
+
+    def observe(self, seg: Segmentation, state: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`reset` for the first frame since construction or :meth:`clear`, then :meth:`step`
+        (a driver's view, which sees no episode boundaries)."""
+        return self.step(seg, state) if self._started else self.reset(seg, state)
+
+    def clear(self) -> None:
+        """Forgets the history: the next :meth:`observe` starts an episode."""
+        self._started = False
 
     def step(self, seg: Segmentation, state: np.ndarray) -> dict[str, np.ndarray]:
         """The next observation: the oldest frame dropped, this one appended."""
@@ -187,7 +198,6 @@ class SegmentationObservation(gym.Wrapper):
         super().__init__(env)
         frame_hw = check_dict_space(env.observation_space, "SegmentationObservation")
         self.obs_spec = spec or ObservationSpec()
-        self.perception = perception if isinstance(perception, str) else getattr(perception, "name", "custom")
         self.segmenter = resolve_segmenter(perception)
         self.builder = PolicyObservation(self.obs_spec, frame_hw)
         self.observation_space = self.obs_spec.space()
@@ -223,7 +233,7 @@ class VecSegmentation(VecEnvWrapper):
 
     def _segment(self, frames: list[dict[str, np.ndarray]]) -> list[Segmentation]:
         if self.segmenter is None:
-            return [Segmentation(labels=f["labels"][..., 0]) for f in frames]
+            return [segment(None, f) for f in frames]
         return predict_batch(self.segmenter, np.stack([f["rgb"] for f in frames]))
 
     @staticmethod

@@ -420,6 +420,7 @@ def run_episode(
     ``hazard_memory_frames`` sets the views a hazard needs before the pilot brakes for it
     (``HazardMemoryConfig.confirm_frames``; 0: no memory, the per-frame hazard test).
     """
+    settings = pilot_settings(pilot_config(hazard_min_confidence), hazard_memory_config(hazard_memory_frames))
     if driver is None:
         driver = make_driver(perception, policy=policy, shield=shield, hazard_min_confidence=hazard_min_confidence,
                              hazard_memory_frames=hazard_memory_frames)  # fmt: skip
@@ -452,8 +453,6 @@ def run_episode(
         )  # fmt: skip
     finally:
         env.close()
-    config = pilot_config(hazard_min_confidence)
-    memory = hazard_memory_config(hazard_memory_frames)
     rec.score = {
         **rec.score,
         "scenario": scenario,
@@ -462,7 +461,7 @@ def run_episode(
         "perception": perception,
         "policy": policy,
         "shield": shield,
-        **pilot_settings(config, memory),
+        **settings,
     }
     rec.video_frames = frames
     return rec

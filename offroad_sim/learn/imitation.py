@@ -119,7 +119,7 @@ class ImitationDriver:
 
     def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         seg = segment(self.segmenter, obs)
-        pobs = self.builder.reset(seg, obs["state"]) if not self.obs else self.builder.step(seg, obs["state"])
+        pobs = self.builder.observe(seg, obs["state"])
         expert = np.asarray(self.expert.act(env, obs, info), np.float32)
         self.obs.append(pobs)
         self.actions.append(expert)

@@ -134,14 +134,21 @@ def load_policy(path_or_default: str | Path = "default") -> LoadedPolicy:
     return LoadedPolicy(model, spec, meta, folder.name)
 
 
+def save_model(model, path: str | Path) -> Path:
+    """``model.save`` to ``path`` (a ``.zip``) atomically: a temporary sibling, then a rename."""
+    path = Path(path)
+    tmp = temp_sibling(path)  # its name ends in .zip, so SB3 writes exactly there
+    model.save(str(tmp))
+    os.replace(tmp, path)
+    return path
+
+
 def save_policy(folder: str | Path, model, meta: dict[str, Any]) -> Path:
     """Writes a policy folder: ``model.zip`` (``model.save``) and ``policy.json``, each atomically.
     ``meta`` needs at least ``format``, ``algorithm`` and ``observation`` (see :func:`read_policy_meta`)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = temp_sibling(folder / MODEL_FILE)  # its name ends in .zip, so SB3 writes exactly there
-    model.save(str(tmp))
-    os.replace(tmp, folder / MODEL_FILE)
+    save_model(model, folder / MODEL_FILE)
     write_json(folder / META_FILE, meta)
     return folder
 
@@ -249,8 +256,7 @@ class PolicyDriver:
 
     def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         seg = segment(self.segmenter, obs)
-        first = self.last_step is None
-        pobs = self.builder.reset(seg, obs["state"]) if first else self.builder.step(seg, obs["state"])
+        pobs = self.builder.observe(seg, obs["state"])
         action = self.policy.act(pobs)
         braking = False
         if self.shield is not None:

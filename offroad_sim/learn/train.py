@@ -36,7 +36,7 @@ from tqdm import tqdm
 
 from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
-from offroad_sim.io import save_figure, temp_sibling, write_json
+from offroad_sim.io import save_figure, write_json
 from offroad_sim.learn.features import policy_kwargs
 from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, collect
 from offroad_sim.learn.policy import (
@@ -45,6 +45,7 @@ from offroad_sim.learn.policy import (
     POLICY_FORMAT,
     LoadedPolicy,
     algorithm_class,
+    save_model,
     save_policy,
 )
 
@@ -177,7 +178,7 @@ def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
     summary = summarize(scores)
     summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)
     summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in scores]))
-    return {k: v for k, v in summary.items()}
+    return summary
 
 
 def _rank(metrics: dict[str, Any]) -> tuple:
@@ -258,11 +259,7 @@ def _callback(cfg: TrainConfig, state: _State, total: int):
 
         def _checkpoint(self) -> None:
             self.last_ckpt = self.num_timesteps
-            path = cfg.out / "checkpoints" / "latest.zip"
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = temp_sibling(path)
-            self.model.save(str(tmp))
-            os.replace(tmp, path)
+            save_model(self.model, cfg.out / "checkpoints" / "latest.zip")
             state.save(env_steps=int(self.num_timesteps))
 
         def _evaluate(self) -> None:

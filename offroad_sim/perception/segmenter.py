@@ -62,6 +62,21 @@ class OracleSegmenter:
         return Segmentation(labels=labels)
 
 
+def check_perception(perception: str) -> str:
+    """``perception`` if it is ``oracle``, ``default`` or an existing folder.
+
+    Raises:
+        InputError: anything else.
+    """
+    from pathlib import Path
+
+    from offroad_sim.errors import InputError
+
+    if perception not in ("oracle", "default") and not Path(perception).is_dir():
+        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
+    return perception
+
+
 def make_segmenter(perception: str, truth: Callable[[], np.ndarray]) -> Segmenter:
     """The segmenter named by a ``--perception`` value: ``oracle`` (``truth()``, the current frame's
     ground truth), ``default`` (the shipped model) or a checkpoint folder.
@@ -69,14 +84,8 @@ def make_segmenter(perception: str, truth: Callable[[], np.ndarray]) -> Segmente
     Raises:
         InputError: anything else (CheckpointError, an InputError, for a broken folder).
     """
-    from pathlib import Path
-
-    from offroad_sim.errors import InputError
-
-    if perception == "oracle":
+    if check_perception(perception) == "oracle":
         return OracleSegmenter(truth)
-    if perception != "default" and not Path(perception).is_dir():
-        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
     from offroad_sim.perception.inference import load_segmenter
 
     return load_segmenter(perception)

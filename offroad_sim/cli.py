@@ -184,6 +184,16 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_merge_datasets(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.dataset import merge_datasets
+
+    m = merge_datasets(args.sources, args.out, overwrite=args.overwrite)
+    print(
+        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['merged_from'])} data sets to {args.out}"
+    )
+    return 0
+
+
 def _cmd_train_seg(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -487,6 +497,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--test-fraction", type=float, default=0.15)
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_cmd_dataset)
+
+    p = sub.add_parser("merge-datasets", help="concatenate recorded data sets split by split")
+    p.add_argument("sources", nargs="+", help="data set folders written by `dataset`, in order")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_cmd_merge_datasets)
 
     p = sub.add_parser("train-seg", help="train a segmentation model on a YCOR-layout data set")
     p.add_argument(

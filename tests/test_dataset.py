@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from offroad_sim.eval.dataset import split_seeds, write_dataset
+from offroad_sim.errors import InputError
+from offroad_sim.eval.dataset import merge_datasets, split_seeds, write_dataset
 from offroad_sim.perception.palettes import ycor_dataset
 
 
@@ -40,3 +41,44 @@ def test_same_seeds_same_dataset(tmp_path):
     a = sorted((tmp_path / "a").rglob("*.png"))
     b = sorted((tmp_path / "b").rglob("*.png"))
     assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+
+
+def test_merged_data_sets_keep_every_sample_in_its_split(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    write_dataset(["trail_easy"], range(0, 3), a, frames_per_world=2, size=(32, 32))
+    write_dataset(["rock_on_trail"], range(0, 3), b, frames_per_world=1, size=(32, 32))
+    m = merge_datasets([a, b], tmp_path / "ab")
+    assert m["counts"] == {"train": 3, "val": 3, "test": 3}
+    assert [s["first_index"]["train"] for s in m["merged_from"]] == [0, 2]
+    assert m["scenarios"] == ["trail_easy", "rock_on_trail"]
+    for split in ("train", "val", "test"):  # the sources' samples, in order, byte for byte
+        merged = sorted((tmp_path / "ab" / split).iterdir())
+        sources = [*sorted((a / split).iterdir()), *sorted((b / split).iterdir())]
+        assert [p.name for p in merged] == [f"iid{k:06d}" for k in range(len(sources))]
+        assert [(p / "rgb.png").read_bytes() for p in merged] == [
+            (p / "rgb.png").read_bytes() for p in sources
+        ]
+    assert len(list(ycor_dataset(tmp_path / "ab", "train"))) == 3
+    assert sum(m["class_pixel_share"]) == pytest.approx(1.0)
+    # A world in two splits (the same seeds cut differently), a lone source, a folder without manifest.
+    c = tmp_path / "c"
+    write_dataset(
+        ["trail_easy"],
+        range(0, 4),
+        c,
+        frames_per_world=1,
+        size=(32, 32),
+        val_fraction=0.25,
+        test_fraction=0.25,
+    )
+    with pytest.raises(InputError, match="trail_easy seed 1 is in"):
+        merge_datasets([a, c], tmp_path / "ac")
+    with pytest.raises(InputError, match="at least two"):
+        merge_datasets([a], tmp_path / "x")
+    (tmp_path / "bare").mkdir()
+    with pytest.raises(InputError, match="bare/manifest.json"):
+        merge_datasets([a, tmp_path / "bare"], tmp_path / "x")
+    with pytest.raises(InputError, match="exists"):
+        merge_datasets([a, b], tmp_path / "ab")
+    assert not (tmp_path / "ac").exists() and not (tmp_path / "x").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

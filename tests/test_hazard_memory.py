@@ -12,7 +12,7 @@ from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.perception.segmenter import OracleSegmenter
-from offroad_sim.traversability import DEFAULT_CONFIG, NearFieldHazard
+from offroad_sim.traversability import DEFAULT_CONFIG, NearFieldHazard, TraversabilityConfig
 from offroad_sim.traversability.hazard import GroundGrid, clustered_cells
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD, CORRIDOR
 
@@ -229,3 +229,58 @@ def test_a_hazard_that_brakes_takes_max_evidence_free_views_to_release():
         far.update(frame([(14.1, 0.1)]), 0.0, 0.0, CFG)
     ((_, _, evidence, confirmed),) = far.remembered_m()
     assert evidence == 3 and confirmed == 1
+
+
+def _release(memory: HazardMemory, xy=(5.1, 0.1), speed=0.0) -> None:
+    """Confirms a hazard at ``xy`` (3 views, braking), then releases it with free views."""
+    assert [memory.update(frame([xy]), speed, 0.0, CFG).detected for _ in range(3)][-1]
+    while memory.update(frame(), speed, 0.0, CFG).detected:
+        pass
+
+
+def test_a_released_hazard_does_not_brake_again_within_the_hold():
+    """A flickering patch: braked for, released, seen again at once. Within rebrake_hold_s it does
+    not brake again (no burst); after the hold it does."""
+    config = HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, rebrake_hold_s=1.0)
+    memory = HazardMemory(config, dt_s=0.1)
+    _release(memory)
+    again = [memory.update(frame([(5.1, 0.1)]), 0.0, 0.0, CFG).detected for _ in range(5)]
+    assert again == [False] * 5  # confirmed again at the third view, but held
+    assert memory.held
+    later = [memory.update(frame([(5.1, 0.1)]), 0.0, 0.0, CFG).detected for _ in range(6)]
+    assert later[-1] and not all(later)  # the hold ends 1 s after the release
+    # Without the hold the same frames brake again at the third view.
+    memory = HazardMemory(HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, rebrake_hold_s=0.0))
+    _release(memory)
+    assert [memory.update(frame([(5.1, 0.1)]), 0.0, 0.0, CFG).detected for _ in range(3)] == [
+        False,
+        False,
+        True,
+    ]
+
+
+def test_the_hold_lets_a_new_hazard_or_one_within_the_braking_distance_brake():
+    config = HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, rebrake_hold_s=1.0)
+    memory = HazardMemory(config, dt_s=0.1)
+    _release(memory)
+    # Another hazard 1.5 m farther on: the corridor changed, it brakes at its third view.
+    seen = [memory.update(frame([(5.1, 0.1), (6.7, 0.1)]), 0.0, 0.0, CFG) for _ in range(3)]
+    assert [h.detected for h in seen] == [False, False, True]
+    assert seen[-1].distance_m == pytest.approx(6.7 - FRONT, abs=0.2)  # the new one, not the held one
+    # The released hazard 2 m ahead: held at 1 m/s (braking distance 0.13 m), braked for at 6 m/s
+    # (4.5 m). Frames 1 ms apart, so the vehicle barely moves.
+    for speed, brakes in ((1.0, False), (6.0, True)):
+        memory = HazardMemory(config, dt_s=0.001)
+        _release(memory, (FRONT + 2.0, 0.1))
+        seen = [memory.update(frame([(FRONT + 2.0, 0.1)]), speed, 0.0, CFG).detected for _ in range(3)]
+        assert seen == [False, False, brakes]
+
+
+def test_a_hazard_beyond_the_side_margin_does_not_brake():
+    """Cells are 0.2 m: a hazard whose cell centre lies in the corridor's outer ``hazard_side_margin_m``
+    may lie outside it (a roadside bush), and does not brake."""
+    assert CORRIDOR.half_width_m == pytest.approx(1.05)
+    for margin, y, brakes in ((0.15, 0.9, True), (0.25, 0.9, False), (0.25, 0.7, True), (0.0, 1.1, False)):
+        config = TraversabilityConfig(hazard_side_margin_m=margin)
+        memory = HazardMemory(HazardMemoryConfig(min_travel_m=0.0, confirm_frames=1))
+        assert memory.update(frame([(5.1, y)]), 0.0, 0.0, config).detected is brakes, (margin, y)

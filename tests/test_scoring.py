@@ -168,3 +168,23 @@ def test_deceleration_is_grade_compensated_and_windowed():
     assert meter.update(0.1, 5.0, math.radians(15.0)) == pytest.approx(
         GRAVITY_MPS2 * math.sin(math.radians(15.0))
     )
+
+
+def test_a_brake_soon_after_the_last_one_ended_is_a_burst():
+    """Brake, release, brake again within 1 s: the second onset is a burst. After a longer pause
+    the third is not."""
+    env = _env()
+    try:
+        env.reset(seed=0, options={"world": make_world()})
+        coast = np.zeros(2, np.float32)
+        script = (
+            [THROTTLE] * 25 + [BRAKE] + [THROTTLE] * 4 + [BRAKE] + [THROTTLE] * 30 + [BRAKE] + [coast] * 5
+        )
+        events, _ = _run(env, script)
+        onsets = [e for e in events if e["kind"] in ("phantom_brake", "justified_brake")]
+        assert len(onsets) == 3
+        assert [bool(e.get("burst")) for e in onsets] == [False, True, False]
+        events, info = _run(env, [coast] * 600)
+        assert info["episode_score"]["brake_bursts"] == 1
+    finally:
+        env.close()

@@ -16,6 +16,7 @@ from offroad_sim.traversability import (
     centroid_heading,
     estimate,
     fit_path,
+    hazard_pixels,
     heading_error_deg,
     near_field_hazard,
 )
@@ -197,8 +198,10 @@ def test_obstacle_in_the_corridor_fires_the_hazard_at_its_distance():
         hazard = near_field_hazard(labels, CAMERA, speed_mps=0.0, depth=d)
         assert hazard.detected
         assert hazard.distance_m == pytest.approx(4.5 - CORRIDOR.front_offset_m, abs=0.15)
-        assert hazard.grid.non_traversable.sum() == count
+        assert hazard.grid.non_traversable.sum() == hazard_pixels(labels).sum()
         assert hazard.corridor_length_m == CORRIDOR.length_m(0.0)
+        raw = near_field_hazard(labels, CAMERA, depth=d, config=TraversabilityConfig(hazard_erode_px=0))
+        assert raw.grid.non_traversable.sum() == count
     est = estimate(labels, CAMERA, depth=depth)
     assert est.hazard.detected
 
@@ -207,7 +210,7 @@ def test_obstacle_beside_the_corridor_does_not_fire():
     labels, depth, count = scene_with_box((4.5, 5.5), (1.7, 2.3))  # 2 m to the left
     assert count > 0
     hazard = near_field_hazard(labels, CAMERA, depth=depth)
-    assert hazard.grid.non_traversable.sum() == count
+    assert hazard.grid.non_traversable.sum() == hazard_pixels(labels).sum()
     assert not hazard.detected and hazard.distance_m == math.inf
 
 
@@ -219,8 +222,9 @@ def test_obstacle_beyond_the_corridor_fires_only_at_high_speed():
     assert not near_field_hazard(labels, CAMERA, speed_mps=0.0, depth=depth).detected
     fast = near_field_hazard(labels, CAMERA, speed_mps=6.0, depth=depth)
     assert fast.detected
-    # The nearest pixel centre lies within one image row (about 0.3 m here) beyond the near edge.
-    assert near_edge - CORRIDOR.front_offset_m <= fast.distance_m < near_edge - CORRIDOR.front_offset_m + 0.3
+    # The nearest counted pixel lies within two image rows (about 0.3 m each here) beyond the near
+    # edge: the box's bottom row is dropped (hazard_erode_px).
+    assert near_edge - CORRIDOR.front_offset_m <= fast.distance_m < near_edge - CORRIDOR.front_offset_m + 0.6
 
 
 def test_hazard_rejects_isolated_and_low_confidence_pixels():
@@ -293,3 +297,20 @@ def test_traversability_imports_neither_mujoco_nor_torch():
         "sys.exit(bool({'mujoco', 'torch'} & set(sys.modules)))"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_hazard_pixels_drop_the_bottom_row_of_each_region():
+    """A segmenter's region spills a pixel onto the ground in front of an object; that row, placed
+    with the ground's depth, would put the object nearer than it is."""
+    labels = blank(SMOOTH_TRAIL)
+    labels[50:60, 20:30] = OBSTACLE
+    labels[90, 60:70] = HIGH_VEGETATION  # a one-pixel-high sliver: no hazard pixel below it
+    kept = hazard_pixels(labels)
+    assert kept[50:59, 20:30].all() and not kept[59, 20:30].any()
+    assert not kept[90].any() and kept.sum() == 90
+    raw = hazard_pixels(labels, TraversabilityConfig(hazard_erode_px=0))
+    assert raw.sum() == 110
+    with pytest.raises(ValueError, match="hazard_erode_px"):
+        TraversabilityConfig(hazard_erode_px=-1)
+    with pytest.raises(ValueError, match="hazard_side_margin_m"):
+        TraversabilityConfig(hazard_side_margin_m=2.0)

@@ -23,6 +23,14 @@ image, is not released after a few doubtful frames; released that way, the pilot
 at 1-3 m/s on rock_on_trail worlds 600 and 624). Hazards are seen from
 ``grid_x_max_m`` (15 m) on, far beyond the stopping corridor, so a real obstacle is confirmed long
 before the corridor reaches it, while a label flicker close to the vehicle is not.
+
+No bursts: once a hazard's brake was released, its cells (and their neighbours) do not brake again
+for ``rebrake_hold_s`` unless the corridor changed: a hazard in cells that did not hold the brake
+brakes at once, and so does a released one that came within the braking distance
+``v^2 / (2 a)`` (``a`` the corridor's braking deceleration), so a real obstacle is never driven into.
+Without the hold, a patch of mud whose labels flicker brakes, is released after ``max_evidence``
+free views and is confirmed again a few frames later: two braking onsets a fraction of a second
+apart.
 """
 
 from __future__ import annotations
@@ -49,6 +57,8 @@ class HazardMemoryConfig:
         min_travel_m: travel since the last frame used before a frame adds evidence [m].
         cell_m: side of a memory cell in the odometry frame [m].
         keep_behind_m: cells farther than this behind the rear axle are dropped [m].
+        rebrake_hold_s: after a release, the released cells brake again only this much later, or
+            within the braking distance [s].
     """
 
     confirm_frames: int = 3
@@ -57,12 +67,15 @@ class HazardMemoryConfig:
     min_travel_m: float = 0.1
     cell_m: float = 0.2
     keep_behind_m: float = 2.0
+    rebrake_hold_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.confirm_frames < 1:
             raise ValueError(f"confirm_frames must be >= 1, got {self.confirm_frames}")
         if self.max_evidence < self.confirm_frames:
             raise ValueError("max_evidence must be at least confirm_frames")
+        if self.rebrake_hold_s < 0.0:
+            raise ValueError(f"rebrake_hold_s must be >= 0, got {self.rebrake_hold_s}")
         if self.cell_m <= 0.0:
             raise ValueError(f"cell_m must be positive, got {self.cell_m}")
 
@@ -104,6 +117,11 @@ class HazardMemory:
         self._last_speed: float | None = None
         self.odometer_m = 0.0  # distance travelled since reset [m]
         self._used_at_m: float | None = None  # odometer at the last frame that added evidence [m]
+        self.clock_s = 0.0  # time since reset [s]
+        self._braking_codes = np.zeros(0, dtype=np.int64)  # cells that held the brake at the last frame
+        self._released_codes = np.zeros(0, dtype=np.int64)  # cells (and neighbours) of the last release
+        self._released_at_s = -math.inf
+        self.held = False  # the last frame's hazard was held back by the re-brake hold
 
     @property
     def cells(self) -> int:
@@ -169,8 +187,9 @@ class HazardMemory:
         """
         cfg = self.config
         self._advance(float(speed_mps), float(yaw_rate_rps))
+        self.clock_s += self.dt_s
         if self._used_at_m is not None and self.odometer_m - self._used_at_m < cfg.min_travel_m:
-            return self._corridor_hazard(hazard, config)
+            return self._corridor_hazard(hazard, config, speed_mps)
         self._used_at_m = self.odometer_m
         grid = hazard.grid
         blocked = clustered_cells(grid.non_traversable, config)  # the whole grid, not only the corridor
@@ -199,31 +218,59 @@ class HazardMemory:
         self._evidence = np.minimum(evidence[keep], cfg.max_evidence)
         self._hit = is_hit[keep]
         self._confirmed = confirmed[keep] | (self._hit & (self._evidence >= cfg.confirm_frames))
-        return self._corridor_hazard(hazard, config, hits_now=hit)
+        return self._corridor_hazard(hazard, config, speed_mps, hits_now=hit)
 
     def _corridor_hazard(
-        self, hazard: NearFieldHazard, config: TraversabilityConfig, hits_now: np.ndarray | None = None
+        self,
+        hazard: NearFieldHazard,
+        config: TraversabilityConfig,
+        speed_mps: float,
+        hits_now: np.ndarray | None = None,
     ) -> NearFieldHazard:
-        """The nearest confirmed cell inside this frame's corridor. Confirmed cells inside it that hold
-        a hazard cluster in this frame (codes ``hits_now``) get ``max_evidence``: they brake the
-        vehicle, and only that many free views release them."""
+        """The nearest confirmed cell inside this frame's corridor, less the released cells within
+        ``rebrake_hold_s`` of their release (unless within the braking distance). Confirmed cells
+        inside it that hold a hazard cluster in this frame (codes ``hits_now``) get ``max_evidence``:
+        they brake the vehicle, and only that many free views release them."""
+        result = self._corridor_test(hazard, config, speed_mps, hits_now)
+        braking = self._braking_codes
+        if not result.detected and len(braking):  # released this frame
+            released = np.unique((braking[:, None] + _NEIGHBOURS[None, :]).ravel())
+            if self.clock_s - self._released_at_s < self.config.rebrake_hold_s:
+                released = np.union1d(released, self._released_codes)
+            self._released_codes, self._released_at_s = released, self.clock_s
+            self._braking_codes = np.zeros(0, dtype=np.int64)
+        return result
+
+    def _corridor_test(
+        self, hazard: NearFieldHazard, config: TraversabilityConfig, speed_mps: float, hits_now
+    ) -> NearFieldHazard:
         cfg = self.config
+        self.held = False
         x, y = self._cells_in_vehicle_frame(self._codes[self._confirmed])
         corridor = config.corridor
         front = corridor.front_offset_m
         far_end = front + max(hazard.corridor_length_m - config.hazard_margin_m, 0.0)
         inside = (
-            (np.abs(y) <= corridor.half_width_m + 0.5 * cfg.cell_m)
+            (np.abs(y) <= corridor.half_width_m - config.hazard_side_margin_m)
             & (x >= front - cfg.cell_m)
             & (x <= far_end)
         )
         if not np.any(inside):
             return _replace(hazard, math.inf)
+        index = np.flatnonzero(self._confirmed)[inside]
+        codes, distance = self._codes[index], np.maximum(x[inside] - front, 0.0)
+        if self.clock_s - self._released_at_s < cfg.rebrake_hold_s - 1e-9:
+            v = max(float(speed_mps), 0.0)
+            reach = v * v / (2.0 * corridor.brake_decel_mps2)
+            fresh = ~np.isin(codes, self._released_codes) | (distance <= reach)
+            if not np.any(fresh):
+                self.held = True
+                return _replace(hazard, math.inf)
+            index, codes, distance = index[fresh], codes[fresh], distance[fresh]
         if hits_now is not None:
-            braking = np.flatnonzero(self._confirmed)[inside]
-            braking = braking[np.isin(self._codes[braking], hits_now)]
-            self._evidence[braking] = cfg.max_evidence
-        return _replace(hazard, max(0.0, float(np.min(x[inside])) - front))
+            self._evidence[index[np.isin(codes, hits_now)]] = cfg.max_evidence
+        self._braking_codes = codes
+        return _replace(hazard, float(np.min(distance)))
 
 
 def _replace(hazard: NearFieldHazard, distance_m: float) -> NearFieldHazard:

@@ -14,6 +14,9 @@ Definitions (the one place they live):
       into a phantom one). Its cause is the nearest confounder kind in the corridor, else the first
       one in view, else ``none``.
     * A **justified brake** is an onset with a hazard in the corridor.
+    * A **brake burst** is an onset (phantom or justified) within ``BURST_WINDOW_S`` (1 s) of the
+      end of the previous braking: a release followed at once by a new brake. Its onset event
+      carries ``"burst": True``; the score counts them in ``brake_bursts``.
     * A **missed hazard** is a collision, or an entry into non-traversable ground, without braking
       at any time in the preceding ``MISSED_HAZARD_WINDOW_S``.
     * The ground-truth corridor is straight ahead of the vehicle; in a tight bend it can reach
@@ -34,6 +37,7 @@ from offroad_sim.vehicle import ABRUPT_DECEL_MPS2, BRAKE_COMMAND_THRESHOLD
 from offroad_sim.world.types import CONFOUNDER_KINDS
 
 MISSED_HAZARD_WINDOW_S = 1.0
+BURST_WINDOW_S = 1.0  # an onset this soon after the previous braking ended is a burst [s]
 GRAVITY_MPS2 = 9.81
 ABRUPT_WINDOW_S = 0.3  # the abrupt-deceleration rule looks at the speed change over this long [s]
 PENALTY_COEFFICIENTS = {"collisions": 0.5, "missed_hazards": 0.5, "phantom_brakes": 0.1}
@@ -49,6 +53,11 @@ class BrakeOnsetDetector:
 
     def reset(self) -> None:
         self._braking = False
+
+    @property
+    def braking(self) -> bool:
+        """Whether the last step was braking."""
+        return self._braking
 
     def update(self, throttle_brake: float, decel_mps2: float, impact: bool = False) -> tuple[bool, bool]:
         """Returns (braking now, braking onset this step).
@@ -134,6 +143,7 @@ class TraversalScore(gym.Wrapper):
         self._counts: Counter[str] = Counter()
         self._causes: Counter[str] = Counter({c: 0 for c in CAUSES})
         self._last_brake_t = -np.inf
+        self._brake_end_t = -np.inf
         self._prev_speed: float | None = None
         self._prev_t: float | None = None
         self._decel = DecelerationMeter()
@@ -165,7 +175,10 @@ class TraversalScore(gym.Wrapper):
         self._prev_speed, self._prev_t = speed, t
         tb = float(np.asarray(action, dtype=np.float64).reshape(-1)[1])
         collision = bool(info["collision"])
+        was_braking = self._detector.braking
         braking, onset = self._detector.update(tb, decel, impact=collision)
+        if was_braking and not braking:
+            self._brake_end_t = t
         if collision:  # the impact's speed drop is no brake: measure afresh from here
             self._decel.reset(t, speed, float(info.get("pitch_rad", 0.0)))
         pos = {"t": round(t, 3), "x": float(info.get("x", np.nan)), "y": float(info.get("y", np.nan))}
@@ -179,6 +192,9 @@ class TraversalScore(gym.Wrapper):
                 cause = phantom_cause(info)
                 events.append({"kind": "phantom_brake", **pos, "cause": cause, "speed_mps": speed})
                 self._causes[cause] += 1
+            if t - self._brake_end_t <= BURST_WINDOW_S + 1e-9:
+                events[-1]["burst"] = True
+                self._counts["brake_burst"] += 1
         blocked = bool(info.get("entered_non_traversable", False))
         unwarned = t - self._last_brake_t > MISSED_HAZARD_WINDOW_S
         if collision and not self._prev_collision:
@@ -216,6 +232,7 @@ class TraversalScore(gym.Wrapper):
             "phantom_brakes_per_km": counts["phantom_brakes"] / max(km, MIN_KM_FOR_RATE),
             "phantom_brake_causes": dict(self._causes),
             "justified_brakes": self._counts["justified_brake"],
+            "brake_bursts": self._counts["brake_burst"],
             "collisions": counts["collisions"],
             "missed_hazards": counts["missed_hazards"],
             "mean_speed_mps": self._distance / self._time if self._time > 0 else 0.0,

@@ -128,7 +128,9 @@ def _ground_panel(
     """Top-down view of the pilot's ground grid, forward = up, rear axle at the bottom centre.
 
     Grey: ground seen traversable this frame; orange: this frame's hazard clusters; dark red /
-    red: the memory's hazard cells before / after confirmation; white: the stopping corridor.
+    red: the memory's hazard cells before / after confirmation; grey outline: the stopping corridor;
+    white outline: the part of it where hazards brake (``hazard_margin_m`` and
+    ``hazard_side_margin_m`` inside).
     """
     grid = step.frame_hazard.grid
     x_min, x_max, y_min, y_max = grid.extent_m
@@ -155,11 +157,12 @@ def _ground_panel(
             cv2.circle(panel, (int(c), int(r)), 2, (255, 30, 30) if ok else (120, 20, 20), -1)
     corridor = config.corridor
     front = corridor.front_offset_m
-    far = front + step.estimate.hazard.corridor_length_m
-    (c0, c1), (r0, r1) = to_px(
-        np.array([front, far]), np.array([corridor.half_width_m, -corridor.half_width_m])
-    )
-    cv2.rectangle(panel, (int(c0), int(r1)), (int(c1), int(r0)), (255, 255, 255), 1)
+    length = step.estimate.hazard.corridor_length_m
+    half = corridor.half_width_m
+    tested = (length - config.hazard_margin_m, half - config.hazard_side_margin_m)
+    for (reach, side), colour in (((length, half), (120, 120, 120)), (tested, (255, 255, 255))):
+        (c0, c1), (r0, r1) = to_px(np.array([front, front + max(reach, 0.0)]), np.array([side, -side]))
+        cv2.rectangle(panel, (int(c0), int(r1)), (int(c1), int(r0)), colour, 1)
     return panel
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from offroad_sim.traversability.config import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.estimate import TraversabilityEstimate, estimate
-from offroad_sim.traversability.hazard import GroundGrid, NearFieldHazard, near_field_hazard
+from offroad_sim.traversability.hazard import GroundGrid, NearFieldHazard, hazard_pixels, near_field_hazard
 from offroad_sim.traversability.heading import Heading, centroid_heading, heading_error_deg
 from offroad_sim.traversability.path import PathFit, TrailRegion, fit_path, main_trail_region, project_path
 
@@ -23,6 +23,7 @@ __all__ = [
     "centroid_heading",
     "estimate",
     "fit_path",
+    "hazard_pixels",
     "heading_error_deg",
     "main_trail_region",
     "near_field_hazard",

@@ -27,6 +27,13 @@ class TraversabilityConfig:
         far_limit_m: pixels with planar depth at or beyond this are ignored by the hazard test [m].
         hazard_margin_m: hazards count only this far inside the corridor's far end (depth and pixel
             resolution), so a brake the test calls lies inside the ground-truth corridor [m].
+        hazard_side_margin_m: hazards count only this far inside the corridor's sides, for the same
+            reason: ground-grid and memory cells (0.2 m) and dead reckoning place a hazard up to about
+            0.15 m off, and a roadside bush just outside the corridor is no reason to brake [m].
+        hazard_erode_px: a non-traversable pixel counts only if this many pixels below it are
+            non-traversable too. A segmenter's region spills a pixel or so onto the ground in front of
+            an object, and with depth that pixel lands on the ground up to 0.6 m (at 8 m) nearer than
+            the object; dropping each region's bottom rows drops it [px].
         clearance_height_m: with depth, points at or above this height over the ground block nothing
             (overhanging canopies) [m].
         min_hazard_hits: fewest non-traversable pixels, summed over a cell's neighbourhood inside the
@@ -49,6 +56,8 @@ class TraversabilityConfig:
     far_limit_m: float = 30.0
     clearance_height_m: float = 2.0
     hazard_margin_m: float = 0.3
+    hazard_side_margin_m: float = 0.15
+    hazard_erode_px: int = 1
     min_hazard_hits: int = 4
     hazard_cluster_cells: int = 1
     hazard_min_confidence: float = 0.9
@@ -61,6 +70,12 @@ class TraversabilityConfig:
             raise ValueError(f"min_path_rows must be >= 2, got {self.min_path_rows}")
         if self.grid_cell_m <= 0.0 or self.grid_x_max_m <= 0.0 or self.grid_y_half_m <= 0.0:
             raise ValueError("ground-grid sizes must be positive")
+        if self.hazard_erode_px < 0:
+            raise ValueError(f"hazard_erode_px must be >= 0, got {self.hazard_erode_px}")
+        if not 0.0 <= self.hazard_side_margin_m < self.corridor.half_width_m:
+            raise ValueError(
+                f"hazard_side_margin_m must lie in [0, {self.corridor.half_width_m}), got {self.hazard_side_margin_m}"
+            )
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
 

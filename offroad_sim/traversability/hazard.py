@@ -97,6 +97,22 @@ def clustered_cells(hits: np.ndarray, config: TraversabilityConfig = DEFAULT_CON
     return (hits > 0.0) & (cluster >= config.min_hazard_hits)
 
 
+def hazard_pixels(labels: np.ndarray, config: TraversabilityConfig = DEFAULT_CONFIG) -> np.ndarray:
+    """H x W bool: non-traversable pixels with ``hazard_erode_px`` non-traversable pixels below them.
+
+    The bottom rows of each region, which a segmenter spills onto the ground in front of an object,
+    drop out (and so do the image's last rows)."""
+    blocked = NON_TRAVERSABLE_LUT[as_label_map(labels)]
+    k = config.hazard_erode_px
+    if k == 0:
+        return blocked
+    kept = blocked.copy()
+    for shift in range(1, k + 1):
+        kept[:-shift] &= blocked[shift:]
+        kept[-shift:] = False
+    return kept
+
+
 def near_field_hazard(
     labels: np.ndarray,
     camera: CameraSpec,
@@ -111,8 +127,8 @@ def near_field_hazard(
     Pixels are placed with ``camera.backproject`` when ``depth`` (planar, metres) is given, else on
     the flat ground (``camera.ground_points``). Sky pixels, pixels with depth outside
     (0, ``far_limit_m``), points higher than ``clearance_height_m`` (with depth) and pixels off the grid
-    are skipped. A cell is a hazard when it holds a
-    non-traversable pixel inside the corridor and its neighbourhood (``hazard_cluster_cells``) holds
+    are skipped. Non-traversable pixels count as in :func:`hazard_pixels`. A cell is a hazard when it
+    holds a non-traversable pixel inside the corridor (``hazard_side_margin_m`` inside its sides) and its neighbourhood (``hazard_cluster_cells``) holds
     at least ``min_hazard_hits`` of them. Corridor parts beyond ``grid_x_max_m`` are not seen.
 
     Args:
@@ -145,7 +161,7 @@ def near_field_hazard(
     cell = grid_x[on_grid].astype(np.intp) * ny + grid_y[on_grid].astype(np.intp)
     x, y, point_labels = x[on_grid], y[on_grid], flat_labels[on_grid]
 
-    blocked = class_mask(point_labels, NON_TRAVERSABLE_LUT)
+    blocked = hazard_pixels(labels, config).ravel()[on_grid]
     unconfident = np.zeros_like(blocked)
     if confidence is not None and config.hazard_min_confidence > 0.0:
         unconfident = blocked & (confidence.ravel()[on_grid] < config.hazard_min_confidence)
@@ -164,7 +180,8 @@ def near_field_hazard(
     length = corridor.length_m(speed_mps)
     front = corridor.front_offset_m
     far_end = front + max(length - config.hazard_margin_m, 0.0)
-    inside = blocked & (np.abs(y) <= corridor.half_width_m) & (x >= front) & (x <= far_end)
+    half_width = corridor.half_width_m - config.hazard_side_margin_m
+    inside = blocked & (np.abs(y) <= half_width) & (x >= front) & (x <= far_end)
     corridor_cells = cell[inside]
     hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny)
     hazard_cells = clustered_cells(hits, config).ravel()

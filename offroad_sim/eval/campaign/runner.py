@@ -51,6 +51,7 @@ EPISODE_COLUMNS = {
     "phantom_brakes_per_km": "float64",
     "phantom_brake_causes": "string",  # JSON object cause -> count
     "justified_brakes": "int64",
+    "brake_bursts": "int64",  # onsets within 1 s of the previous braking's end (null in older runs)
     "collisions": "int64",
     "missed_hazards": "int64",
     "shield_brakes": "int64",
@@ -74,6 +75,7 @@ EVENT_COLUMNS = {
     "speed_mps": "float64",
     "cause": "string",
     "what": "string",
+    "burst": "bool",
 }
 # Score fields that are driving results (compared across workers and backends; wall time is not).
 RESULT_COLUMNS = tuple(c for c in EPISODE_COLUMNS if c not in ("wall_s",))

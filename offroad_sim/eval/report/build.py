@@ -40,6 +40,7 @@ def _group(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "phantom_brakes_per_km": poisson_rate(phantom, km),
         "phantom_brake_causes": dict(sorted(causes.items())),
         "justified_brakes": sum(r["justified_brakes"] for r in ok),
+        "brake_bursts": sum(r.get("brake_bursts") or 0 for r in ok),  # runs before bursts: none
         "collisions": sum(r["collisions"] for r in ok),
         "missed_hazards": sum(r["missed_hazards"] for r in ok),
         "shield_brakes": sum(r.get("shield_brakes") or 0 for r in ok),  # runs before policies: none
@@ -99,7 +100,7 @@ def _tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str
         per.append([g["stack"], g["scenario"], str(g["episodes"]) + (f" (+{g['errors']} errors)" if g["errors"] else ""),
                     f"{g['goals']} ({_fmt(g['goal_rate'])}; {_ci(lo, hi)})", _fmt(g["route_completion_mean"]),
                     _fmt(g["distance_km"]), f"{g['phantom_brakes']}: {_fmt(r['rate'])} ({_ci(r['lo'], r['hi'])})",
-                    causes, str(g["justified_brakes"]), str(g["collisions"]), str(g["missed_hazards"]),
+                    causes, str(g["justified_brakes"]), str(g["brake_bursts"]), str(g["collisions"]), str(g["missed_hazards"]),
                     str(g["shield_brakes"]), _fmt(g["mean_speed_mps"])])  # fmt: skip
     cmp_rows = []
     for c in summary["comparisons"]:
@@ -110,7 +111,7 @@ def _tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str
     return [
         ("Per stack and scenario (95 % intervals: Wilson for goals, exact Poisson for phantom brakes per km)",
          ["stack", "scenario", "episodes", "goals (rate, CI)", "route", "km", "phantom brakes: per km (CI)",
-          "causes", "justified", "collisions", "missed", "shield brakes", "speed m/s"], per),
+          "causes", "justified", "bursts", "collisions", "missed", "shield brakes", "speed m/s"], per),
         ("Stack against the first stack (phantom brakes: rate ratio, exact conditional test; goals: difference, score test)",
          ["stacks", "scenario", "phantom rate ratio (CI)", "p", "goal rate difference (CI)", "p"], cmp_rows),
     ]  # fmt: skip

@@ -1,0 +1,10 @@
+# The default stack on rock_on_trail, world seeds 1400-1489 (unseen, untuned): 90 worlds for about
+# 2 km of driving up to the first rock, where the stack must stop without touching it. Episodes stop
+# after 30 s; by then every stack has stopped in front of its rock (or hit it).
+campaign: default_stack_rocks
+scenarios: [rock_on_trail]
+seeds: "1400:1490"
+max_steps: 300
+stacks:
+  - {name: default, perception: default}
+  - {name: oracle, perception: oracle}

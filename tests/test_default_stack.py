@@ -1,0 +1,67 @@
+"""The shipped default stack (segmenter + pilot) on a fixed world that used to brake for nothing.
+
+trail_rough world 623 has a mud patch on its rough trail. Up to session 6 the default stack (and the
+pilot on oracle labels) braked there at 15.2 s for roadside vegetation grazing the corridor's edge,
+a phantom brake with cause "mud" (docs/campaign_every_scenario). The pilot now tests hazards
+``hazard_side_margin_m`` inside the corridor's sides. The same world with a rock placed on the trail
+there must still stop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from offroad_sim.envs import ENV_ID
+from offroad_sim.eval.episode import PilotDriver, run_driver
+from offroad_sim.world import generate_world, load_scenario
+from tests.worlds import rock
+
+SEED = 623
+ONSET_XY = (-14.92, 13.60)  # where the old stack braked, 15.2 s into the drive [m]
+
+
+def _drive(world, until_s: float):
+    env = gym.make(ENV_ID, scenario="trail_rough", obs_type="dict", camera_width=128, camera_height=128)
+    stopped = []
+
+    def until(view) -> bool:
+        stopped.append(view.info["speed_mps"] < 0.2)
+        return view.info["time_s"] >= until_s or view.info["collision"] or all(stopped[-10:]) and len(stopped) > 10
+
+    try:
+        options = None if world is None else {"world": world}
+        return run_driver(env, PilotDriver("default"), seed=SEED, options=options, until=until)
+    finally:
+        env.close()
+
+
+@pytest.fixture(scope="module")
+def world():
+    return generate_world(load_scenario("trail_rough"), SEED)
+
+
+def test_the_mud_world_gives_no_phantom_brake(world):
+    s, _ = world.trail.project(*ONSET_XY)
+    assert any(c.kind == "mud" for c in world.confounders)
+    rec = _drive(None, until_s=20.0)
+    score = rec.score
+    assert score["collisions"] == 0 and score["missed_hazards"] == 0
+    assert score["phantom_brakes"] == 0, score["events"]
+    assert world.trail.project(*rec.trajectory[-1])[0] > s + 10.0  # it drove past the old onset
+
+
+def test_the_same_world_with_a_rock_there_still_stops(world):
+    s, _ = world.trail.project(*ONSET_XY)
+    x, y, _ = world.trail.point_at(s + 8.0)
+    ground = float(world.height_at(x, y))
+    placed = dataclasses.replace(world, props=(*world.props, rock(x, y, 0.45, ground)))
+    rec = _drive(placed, until_s=30.0)
+    score = rec.score
+    assert score["collisions"] == 0 and score["missed_hazards"] == 0
+    assert score["justified_brakes"] >= 1 and score["phantom_brakes"] == 0, score["events"]
+    gap = float(np.hypot(*(rec.trajectory[-1] - np.array([x, y]))))
+    assert 1.0 < gap < 6.0  # stopped in front of the rock (rear axle to rock centre) [m]

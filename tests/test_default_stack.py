@@ -30,7 +30,12 @@ def _drive(world, until_s: float):
 
     def until(view) -> bool:
         stopped.append(view.info["speed_mps"] < 0.2)
-        return view.info["time_s"] >= until_s or view.info["collision"] or all(stopped[-10:]) and len(stopped) > 10
+        return (
+            view.info["time_s"] >= until_s
+            or view.info["collision"]
+            or all(stopped[-10:])
+            and len(stopped) > 10
+        )
 
     try:
         options = None if world is None else {"world": world}

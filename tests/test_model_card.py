@@ -21,7 +21,13 @@ RECORD = json.loads((CARD / "per_scenario.json").read_text())
 
 def test_the_card_table_shows_every_scenario_measured():
     card = (CARD / "MODEL_CARD.md").read_text()
-    assert set(RECORD["scenarios"]) >= {"trail_easy", "trail_rough", "shadow_trail", "rock_on_trail", "trail_long"}
+    assert set(RECORD["scenarios"]) >= {
+        "trail_easy",
+        "trail_rough",
+        "shadow_trail",
+        "rock_on_trail",
+        "trail_long",
+    }
     for name, entry in RECORD["scenarios"].items():
         assert entry["miou"] >= 0.80, name  # issue 13: at least 0.80 on each scenario's unseen worlds
         assert f"| {name} | **{entry['miou']:.3f}** |" in card, name

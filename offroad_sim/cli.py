@@ -373,7 +373,7 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="0..1",
-        help="pilot: hazard pixels count only at this max-softmax or above (default 0.9; 0: every one)",
+        help="pilot: hazard pixels count only at this max-softmax or above (default 0.95; 0: every one)",
     )
     p.add_argument(
         "--hazard-memory",
@@ -511,7 +511,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="data folder with train/ and val/ splits")
     p.add_argument("--epochs", type=_positive_int, default=10)
     p.add_argument("--out", required=True, help="output folder (checkpoint, history, TensorBoard)")
-    p.add_argument("--augment", default="none", help="augmentation preset (none or one of the paper's five)")
+    p.add_argument(
+        "--augment",
+        default="none",
+        help="augmentation preset: none, one of the paper's five, mirror_hsv or mirror_hsv_shadow",
+    )
     p.add_argument("--resume", action="store_true", help="continue from <out>/train_state.pt")
     p.add_argument("--width", type=float, default=None, help="channel width multiplier")
     p.add_argument("--batch-size", type=_positive_int, default=16)

@@ -170,3 +170,30 @@ def test_bad_inputs_are_rejected():
         aug.augment(np.full((8, 8, 3), 2.0, np.float32), np.zeros((8, 8), np.uint8), "crop", rng)
     with pytest.raises(ValueError, match="labels must be uint8"):
         aug.augment(np.zeros((8, 8, 3), np.uint8), np.zeros((8, 9), np.uint8), "crop", rng)
+
+
+def test_cast_shadows_darken_the_ground_only_and_keep_the_labels():
+    rng = np.random.default_rng(3)
+    h, w = 64, 96
+    labels = np.full((h, w), 2, np.uint8)  # smooth trail
+    labels[:20] = 0  # sky
+    image = np.full((h, w, 3), 0.6, np.float32)
+    shaded = aug.cast_shadows(image, labels, rng)
+    assert shaded.dtype == np.float32 and shaded.shape == image.shape
+    assert np.array_equal(shaded[:20], image[:20])  # the sky stays lit
+    darker = shaded[20:, :, 0] < 0.6 - 1e-6
+    assert darker.any() and not darker.all()  # some ground is in shade, some not
+    lo, hi = aug.SHADOW_DARKNESS_RANGE
+    assert shaded[20:, :, 0].min() >= 0.6 * (1.0 - hi) - 1e-6  # never darker than the darkest shade
+    assert (shaded <= image * 1.08 + 1e-6).all()
+    out = aug.augment(image, labels, "mirror_hsv_shadow", np.random.default_rng(0), size=64)
+    assert [s.variant for s in out] == ["original", "mirror", "hsv", "mirror_hsv", "shadow", "mirror_shadow"]
+    assert all(np.array_equal(s.labels, labels) for s in out)  # symmetric labels: mirroring keeps them
+    assert aug.get_preset("mirror_hsv_shadow").samples_per_image == 6
+    # Presets without shadows draw exactly what they drew before (old training runs reproduce).
+    assert [v.name for v in aug.get_preset("mirror_hsv").variants] == [
+        "original",
+        "mirror",
+        "hsv",
+        "mirror_hsv",
+    ]

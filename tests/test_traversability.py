@@ -232,7 +232,7 @@ def test_hazard_rejects_isolated_and_low_confidence_pixels():
     confidence = np.where(labels == OBSTACLE, 0.2, 1.0)
     ungated = TraversabilityConfig(hazard_min_confidence=0.0)
     assert near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence, config=ungated).detected
-    gated = near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence)  # default gate 0.9
+    gated = near_field_hazard(labels, CAMERA, depth=depth, confidence=confidence)  # default gate 0.95
     assert not gated.detected
     # The gated-out pixels are counted apart, so a cell holding them is not taken for free ground.
     assert gated.grid.non_traversable.sum() == 0

@@ -32,6 +32,13 @@ paper's wording mirrors (hue is not jittered): convert to HSV (S, V in [0, 1]); 
 clip; V += brightness offset, clip; contrast: V = clip(mean(V) + (V - mean(V)) * factor), mean over
 the whole image; back to RGB. Gaussian noise: x + N(0, sigma^2) per pixel and channel on the [0, 1]
 image, clipped to [0, 1].
+
+Cast shadows (ours, not the paper's; preset ``mirror_hsv_shadow``): the FCN paper's phantom brakes
+come from shadows, and a segmenter trained on worlds whose shadows always come with their trees in
+view learns "dark patch on the trail = obstacle" when a shadow's tree is out of view. The
+``shadow`` variants darken 1-3 random shapes on the ground (bands across the image, as a canopy out
+of view casts them, or blobs) by 25-65 %, a little bluer (shade is lit by the sky), with soft
+edges; sky pixels stay lit. Labels do not change: a shadow changes no class.
 """
 
 from __future__ import annotations
@@ -130,6 +137,40 @@ def gaussian_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) ->
     return np.clip(image + noise, 0.0, 1.0)
 
 
+SHADOW_DARKNESS_RANGE: tuple[float, float] = (0.35, 0.75)  # remaining share of the light in shade
+SHADOW_SHAPES_RANGE: tuple[int, int] = (1, 3)  # shapes per image
+
+
+def cast_shadows(image: np.ndarray, labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Darkens 1-3 random bands or blobs on the ground of a float32 RGB image in [0, 1] (see the
+    module notes); ``labels`` (class ids) keep the sky lit. Returns float32 in [0, 1]."""
+    from offroad_sim.classes import SKY
+
+    h, w = labels.shape
+    ground_rows = np.flatnonzero((labels != SKY).any(axis=1))
+    top = int(ground_rows[0]) if len(ground_rows) else h // 2
+    mask = np.zeros((h, w), np.float32)
+    for _ in range(int(rng.integers(SHADOW_SHAPES_RANGE[0], SHADOW_SHAPES_RANGE[1] + 1))):
+        shape = np.zeros((h, w), np.uint8)
+        if rng.random() < 0.6:  # a band across the image, thicker lower down (nearer)
+            y = float(rng.uniform(top, h))
+            depth = max(1.0, (y - top) / max(h - top, 1) * rng.uniform(0.08, 0.3) * h)
+            tilt = float(rng.uniform(-0.15, 0.15)) * w
+            pts = np.array([[0, y - tilt], [w, y + tilt], [w, y + tilt + depth], [0, y - tilt + depth]])
+            cv2.fillPoly(shape, [np.round(pts).astype(np.int32)], 1)
+        else:  # a blob (a tree's or bush's shadow whose caster is out of view)
+            centre = (int(rng.uniform(0, w)), int(rng.uniform(top, h)))
+            axes = (int(rng.uniform(0.04, 0.3) * w), int(rng.uniform(0.02, 0.12) * h) + 1)
+            cv2.ellipse(shape, centre, axes, float(rng.uniform(-30, 30)), 0, 360, 1, -1)
+        mask = np.maximum(mask, shape.astype(np.float32) * float(rng.uniform(*SHADOW_DARKNESS_RANGE)))
+    blur = float(rng.uniform(0.0, 1.5))
+    if blur > 0.3:
+        mask = cv2.GaussianBlur(mask, (0, 0), blur)
+    mask[labels == SKY] = 0.0
+    tint = np.where(mask[..., None] > 0, np.array([1.0, 1.0, 1.08], np.float32), 1.0)  # shade: sky-lit
+    return np.clip(image * (1.0 - mask[..., None]) * tint, 0.0, 1.0).astype(np.float32)
+
+
 # --------------------------------------------------------------------------------------------------
 # Presets (paper Table 1)
 # --------------------------------------------------------------------------------------------------
@@ -144,12 +185,14 @@ class Variant:
         mirrored: horizontally mirrored (labels mirrored too).
         hsv: HSV-changed (photometric: labels unchanged).
         sigma: Gaussian-noise standard deviation on [0, 1] images, or None (photometric).
+        shadow: random cast shadows (:func:`cast_shadows`; photometric).
     """
 
     name: str
     mirrored: bool
     hsv: bool
     sigma: float | None
+    shadow: bool = False
 
 
 @dataclass(frozen=True)
@@ -163,6 +206,7 @@ class Preset:
         mirror: add the mirrored variant.
         hsv: add the HSV-changed variant (and, with ``mirror``, the mirrored + HSV-changed one).
         noise_sigmas: standard deviations of the Gaussian-noise variants (on [0, 1] images).
+        shadow: add a cast-shadow variant (and, with ``mirror``, a mirrored one).
     """
 
     name: str
@@ -171,6 +215,7 @@ class Preset:
     mirror: bool
     hsv: bool
     noise_sigmas: tuple[float, ...]
+    shadow: bool = False
 
     @property
     def variants(self) -> tuple[Variant, ...]:
@@ -185,6 +230,10 @@ class Preset:
         out.extend(
             Variant(f"gn{sigma:g}", mirrored=False, hsv=False, sigma=sigma) for sigma in self.noise_sigmas
         )
+        if self.shadow:
+            out.append(Variant("shadow", mirrored=False, hsv=False, sigma=None, shadow=True))
+        if self.shadow and self.mirror:
+            out.append(Variant("mirror_shadow", mirrored=True, hsv=False, sigma=None, shadow=True))
         return tuple(out)
 
     @property
@@ -230,6 +279,15 @@ PRESETS: dict[str, Preset] = {
     "mirror_hsv": Preset(
         "mirror_hsv", "Mirroring + HSV (whole frames)", crop=False, mirror=True, hsv=True, noise_sigmas=()
     ),
+    "mirror_hsv_shadow": Preset(
+        "mirror_hsv_shadow",
+        "Mirroring + HSV + cast shadows (whole frames)",
+        crop=False,
+        mirror=True,
+        hsv=True,
+        noise_sigmas=(),
+        shadow=True,
+    ),  # fmt: skip
 }
 
 # The paper's five combinations, Table 1 columns 1-5 (6, 24, 30, 30 and 36 samples per image).
@@ -342,6 +400,8 @@ def augment(
         if variant.sigma is not None:
             img = gaussian_noise(img, variant.sigma, rng)
         lab = mirror(labels) if variant.mirrored else labels
+        if variant.shadow:
+            img = cast_shadows(img, lab, rng)
         if not spec.crop:
             out.append(AugmentedSample(_restore(img, image.dtype), lab.copy(), variant.name, None))
         for index, box in enumerate(boxes):

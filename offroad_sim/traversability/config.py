@@ -60,7 +60,7 @@ class TraversabilityConfig:
     hazard_erode_px: int = 1
     min_hazard_hits: int = 4
     hazard_cluster_cells: int = 1
-    hazard_min_confidence: float = 0.9
+    hazard_min_confidence: float = 0.95
     corridor: StoppingCorridor = CORRIDOR
 
     def __post_init__(self) -> None:

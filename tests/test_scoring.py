@@ -163,11 +163,18 @@ def test_deceleration_is_grade_compensated_and_windowed():
     meter.reset(0.0, 7.0, 0.0)
     decels = [meter.update(0.1 * k, 7.0 - 0.3 * k, 0.0) for k in range(1, 5)]
     assert all(d == pytest.approx(3.0) for d in decels)
-    # Holding speed downhill on the brakes is braking.
+    assert meter.onset_decel_mps2 == pytest.approx(3.0)  # on the flat both measures agree
+    # Holding speed downhill on the brakes takes 2.5 m/s^2 of braking, but the vehicle does not slow:
+    # no abrupt braking (the onset rule tests the smaller of the two).
     meter.reset(0.0, 5.0, math.radians(15.0))
     assert meter.update(0.1, 5.0, math.radians(15.0)) == pytest.approx(
         GRAVITY_MPS2 * math.sin(math.radians(15.0))
     )
+    assert meter.onset_decel_mps2 == pytest.approx(0.0)
+    # Coasting up the 12 deg hill slows it by 2.04 m/s^2, all of it gravity's: no brake either.
+    meter.reset(0.0, 6.0, pitch_up)
+    meter.update(0.3, 6.0 - g_share * 0.3, pitch_up)
+    assert meter.onset_decel_mps2 == pytest.approx(0.0, abs=1e-9)
 
 
 def test_a_brake_soon_after_the_last_one_ended_is_a_burst():

@@ -2,10 +2,12 @@
 
 Definitions (the one place they live):
     * A **braking onset** is the rising edge of ``throttle_brake < BRAKE_COMMAND_THRESHOLD`` (-0.1) or
-      of a deceleration beyond ``ABRUPT_DECEL_MPS2`` (2 m/s^2, CommonRoad's abrupt-braking rule).
-      The deceleration is grade-compensated (:func:`braking_decel`): the slope's share
-      ``g sin(pitch)`` is taken out, so coasting up a 12 % hill (about 1.2 m/s^2 of gravity) or a
-      20 deg one (3.4 m/s^2) is no brake. It is measured over the last ``ABRUPT_WINDOW_S`` (0.3 s,
+      of an abrupt deceleration beyond ``ABRUPT_DECEL_MPS2`` (2 m/s^2, CommonRoad's abrupt-braking
+      rule). Abrupt means both: the vehicle slows by more than 2 m/s^2, and it does so beyond the
+      slope's share ``g sin(pitch)`` (:func:`braking_decel`, grade-compensated). So coasting up a
+      20 deg hill (3.4 m/s^2 of gravity) is no brake, and neither is holding speed down one on light
+      brakes (since session 7: before, that counted, and the oracle pilot got "phantom brakes" on
+      steep descents of trail_rough). Both are measured over the last ``ABRUPT_WINDOW_S`` (0.3 s,
       :class:`DecelerationMeter`), so the speed ripple of a rough trail at 7 m/s (+-1 m/s^2 from one
       0.1 s step to the next) is no brake either; a real brake shows in the command first.
     * A **phantom brake** is an onset while the ground-truth stopping corridor is clear
@@ -82,14 +84,21 @@ def braking_decel(speed_before_mps: float, speed_after_mps: float, dt_s: float, 
 
 
 class DecelerationMeter:
-    """Grade-compensated deceleration [m/s^2] over the last ``ABRUPT_WINDOW_S`` of samples."""
+    """Grade-compensated deceleration [m/s^2] over the last ``ABRUPT_WINDOW_S`` of samples.
+
+    Attributes:
+        onset_decel_mps2: what the braking-onset rule tests after the last ``update``: the smaller of
+            the measured (kinematic) and the grade-compensated deceleration [m/s^2].
+    """
 
     def __init__(self, window_s: float = ABRUPT_WINDOW_S) -> None:
         self.window_s = window_s
         self._samples: deque[tuple[float, float, float]] = deque()
+        self.onset_decel_mps2 = 0.0
 
     def reset(self, t: float, speed_mps: float, pitch_rad: float) -> None:
         self._samples = deque([(float(t), float(speed_mps), float(pitch_rad))])
+        self.onset_decel_mps2 = 0.0
 
     def update(self, t: float, speed_mps: float, pitch_rad: float) -> float:
         """Adds the sample at time ``t`` [s]; returns the deceleration since ``window_s`` ago (or
@@ -100,7 +109,10 @@ class DecelerationMeter:
             samples.popleft()
         t0, v0, _ = samples[0]
         pitch = sum(p for _, _, p in samples) / len(samples)
-        return braking_decel(v0, speed_mps, max(t - t0, 1e-9), pitch)
+        dt = max(t - t0, 1e-9)
+        compensated = braking_decel(v0, speed_mps, dt, pitch)
+        self.onset_decel_mps2 = min(compensated, (v0 - speed_mps) / dt)
+        return compensated
 
 
 def brake_justified(hazard_before: bool, hazard_after: bool) -> bool:
@@ -169,7 +181,8 @@ class TraversalScore(gym.Wrapper):
         t = float(info["time_s"])
         speed = float(info["speed_mps"])
         dt = max(t - (self._prev_t if self._prev_t is not None else t), 1e-9)
-        decel = self._decel.update(t, speed, float(info.get("pitch_rad", 0.0)))
+        self._decel.update(t, speed, float(info.get("pitch_rad", 0.0)))
+        decel = self._decel.onset_decel_mps2
         self._distance += abs(speed + (self._prev_speed or 0.0)) / 2 * dt
         self._time = t
         self._prev_speed, self._prev_t = speed, t

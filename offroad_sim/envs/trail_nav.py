@@ -226,7 +226,8 @@ class TrailNavEnv(gym.Env, EzPickle):
         dt = n_total * self.sim.model.opt.timestep
         self._last_action = action
         state = self.sim.state()
-        decel = self._decel.update(self.sim.time_s, state.speed_mps, state.pitch)
+        self._decel.update(self.sim.time_s, state.speed_mps, state.pitch)
+        decel = self._decel.onset_decel_mps2
         yaw_rate = math.remainder(state.yaw - self._prev_yaw, 2 * math.pi) / dt
         self._prev_yaw = state.yaw
         if collision:  # the impact's speed drop is no brake: measure afresh from here

@@ -235,11 +235,15 @@ class HazardMemory:
         braking = self._braking_codes
         if not result.detected and len(braking):  # released this frame
             released = np.unique((braking[:, None] + _NEIGHBOURS[None, :]).ravel())
-            if self.clock_s - self._released_at_s < self.config.rebrake_hold_s:
+            if self._in_hold():
                 released = np.union1d(released, self._released_codes)
             self._released_codes, self._released_at_s = released, self.clock_s
             self._braking_codes = np.zeros(0, dtype=np.int64)
         return result
+
+    def _in_hold(self) -> bool:
+        """Whether the last release was less than ``rebrake_hold_s`` ago."""
+        return self.clock_s - self._released_at_s < self.config.rebrake_hold_s - 1e-9
 
     def _corridor_test(
         self, hazard: NearFieldHazard, config: TraversabilityConfig, speed_mps: float, hits_now
@@ -259,7 +263,7 @@ class HazardMemory:
             return _replace(hazard, math.inf)
         index = np.flatnonzero(self._confirmed)[inside]
         codes, distance = self._codes[index], np.maximum(x[inside] - front, 0.0)
-        if self.clock_s - self._released_at_s < cfg.rebrake_hold_s - 1e-9:
+        if self._in_hold():
             v = max(float(speed_mps), 0.0)
             reach = v * v / (2.0 * corridor.brake_decel_mps2)
             fresh = ~np.isin(codes, self._released_codes) | (distance <= reach)

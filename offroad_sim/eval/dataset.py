@@ -11,6 +11,7 @@ renamed into place at the end: an interrupted run leaves nothing half-written be
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -259,8 +260,6 @@ def merge_datasets(
             frame size or class set, a world (scenario and seed) in two different splits, or an
             existing ``out_dir`` without ``overwrite``.
     """
-    import hashlib
-
     out = Path(out_dir)
     if len(sources) < 2:
         raise InputError(f"merge-datasets: expected at least two source folders, got {len(sources)}")

@@ -37,7 +37,7 @@ Cast shadows (ours, not the paper's; preset ``mirror_hsv_shadow``): the FCN pape
 come from shadows, and a segmenter trained on worlds whose shadows always come with their trees in
 view learns "dark patch on the trail = obstacle" when a shadow's tree is out of view. The
 ``shadow`` variants darken 1-3 random shapes on the ground (bands across the image, as a canopy out
-of view casts them, or blobs) by 25-65 %, a little bluer (shade is lit by the sky), with soft
+of view casts them, or blobs) by 35-75 %, a little bluer (shade is lit by the sky), with soft
 edges; sky pixels stay lit. Labels do not change: a shadow changes no class.
 """
 
@@ -48,6 +48,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from offroad_sim.classes import SKY
 
 CROPS_PER_IMAGE = 6
 CROP_SIZE = 224
@@ -137,15 +139,13 @@ def gaussian_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) ->
     return np.clip(image + noise, 0.0, 1.0)
 
 
-SHADOW_DARKNESS_RANGE: tuple[float, float] = (0.35, 0.75)  # remaining share of the light in shade
+SHADOW_DARKNESS_RANGE: tuple[float, float] = (0.35, 0.75)  # share of the light a shadow takes away
 SHADOW_SHAPES_RANGE: tuple[int, int] = (1, 3)  # shapes per image
 
 
 def cast_shadows(image: np.ndarray, labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Darkens 1-3 random bands or blobs on the ground of a float32 RGB image in [0, 1] (see the
     module notes); ``labels`` (class ids) keep the sky lit. Returns float32 in [0, 1]."""
-    from offroad_sim.classes import SKY
-
     h, w = labels.shape
     ground_rows = np.flatnonzero((labels != SKY).any(axis=1))
     top = int(ground_rows[0]) if len(ground_rows) else h // 2

@@ -1,10 +1,15 @@
-"""The shipped default stack (segmenter + pilot) on a fixed world that used to brake for nothing.
+"""The shipped default stack (segmenter + pilot) on fixed worlds where it used to fail.
 
 trail_rough world 623 has a mud patch on its rough trail. Up to session 6 the default stack (and the
 pilot on oracle labels) braked there at 15.2 s for roadside vegetation grazing the corridor's edge,
 a phantom brake with cause "mud" (docs/campaign_every_scenario). The pilot now tests hazards
 ``hazard_side_margin_m`` inside the corridor's sides. The same world with a rock placed on the trail
 there must still stop.
+
+Session 7's report worlds left two failures, both fixed in the hazard memory: rock_on_trail world
+1437 (a rock confirmed from afar, missed close up, released 2.8 m before it: a collision) and
+trail_rough world 1415 (a mud patch taken for an obstacle braked again 1.0 s after its release: a
+burst).
 """
 
 from __future__ import annotations
@@ -24,8 +29,9 @@ SEED = 623
 ONSET_XY = (-14.92, 13.60)  # where the old stack braked, 15.2 s into the drive [m]
 
 
-def _drive(world, until_s: float):
-    env = gym.make(ENV_ID, scenario="trail_rough", obs_type="dict", camera_width=128, camera_height=128)
+def _drive(world, until_s: float, scenario: str = "trail_rough", seed: int = SEED, wait: bool = False):
+    """Drives the default stack until ``until_s``, a collision, or (unless ``wait``) 1 s stopped."""
+    env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
     stopped = []
 
     def until(view) -> bool:
@@ -33,13 +39,14 @@ def _drive(world, until_s: float):
         return (
             view.info["time_s"] >= until_s
             or view.info["collision"]
-            or all(stopped[-10:])
+            or not wait
             and len(stopped) > 10
+            and all(stopped[-10:])
         )
 
     try:
         options = None if world is None else {"world": world}
-        return run_driver(env, PilotDriver("default"), seed=SEED, options=options, until=until)
+        return run_driver(env, PilotDriver("default"), seed=seed, options=options, until=until)
     finally:
         env.close()
 
@@ -70,3 +77,20 @@ def test_the_same_world_with_a_rock_there_still_stops(world):
     assert score["justified_brakes"] >= 1 and score["phantom_brakes"] == 0, score["events"]
     gap = float(np.hypot(*(rec.trajectory[-1] - np.array([x, y]))))
     assert 1.0 < gap < 6.0  # stopped in front of the rock (rear axle to rock centre) [m]
+
+
+def test_a_rock_confirmed_from_afar_and_missed_close_up_still_stops_the_vehicle():
+    rec = _drive(None, until_s=12.0, scenario="rock_on_trail", seed=1437)
+    score = rec.score
+    assert score["collisions"] == 0 and score["missed_hazards"] == 0, score["events"]
+    assert score["justified_brakes"] >= 1 and score["phantom_brakes"] == 0, score["events"]
+    assert score["time_s"] < 11.0  # it came to a stop in front of the rock
+
+
+def test_a_released_mud_patch_does_not_brake_again_within_a_second():
+    # The vehicle waits about 40 s in front of the patch before it drives on (see the module notes).
+    rec = _drive(None, until_s=50.0, seed=1415, wait=True)
+    score = rec.score
+    assert score["collisions"] == 0 and score["missed_hazards"] == 0
+    assert score["brake_bursts"] == 0, score["events"]
+    assert score["distance_m"] > 20.0  # it drove on past the patch

@@ -231,6 +231,39 @@ def test_a_hazard_that_brakes_takes_max_evidence_free_views_to_release():
     assert evidence == 3 and confirmed == 1
 
 
+def test_a_hazard_confirmed_before_it_reaches_the_corridor_brakes_with_max_evidence():
+    """A rock confirmed from afar (3 views) that the model misses close up: three free views used to
+    release it, 2.8 m before the rock (rock_on_trail world 1437). Braking starts with max_evidence."""
+    memory = HazardMemory(HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, max_evidence=6))
+    short = [memory.update(frame([(5.1, 0.1)], corridor_m=1.0), 0.0, 0.0, CFG).detected for _ in range(3)]
+    assert short == [False] * 3  # confirmed, but beyond the short corridor's far end
+    ((_, _, evidence, confirmed),) = memory.remembered_m()
+    assert evidence == 3 and confirmed == 1
+    # The corridor grows over it while every view is free: it brakes for max_evidence views.
+    seen = [memory.update(frame(corridor_m=8.0), 0.0, 0.0, CFG).detected for _ in range(7)]
+    assert seen == [True] * 6 + [False]
+
+
+def test_the_hold_covers_the_whole_released_patch():
+    """A 2 m patch taken for an obstacle brakes with its near cells; once those are released, the far
+    ones must not brake again within the hold (trail_rough world 1415)."""
+    patch = [(4.1 + 0.2 * i, 0.1) for i in range(11)]  # 4.1-6.1 m, one connected patch
+    for hold, brakes in ((1.0, False), (0.0, True)):
+        config = HazardMemoryConfig(min_travel_m=0.0, confirm_frames=3, rebrake_hold_s=hold)
+        memory = HazardMemory(config, dt_s=0.1)
+        for _ in range(3):  # corridor to 4.6 m: only the near cells (4.1, 4.3, 4.5) are inside
+            near_only = memory.update(frame(patch, corridor_m=2.5), 0.0, 0.0, CFG)
+        assert near_only.detected and near_only.distance_m == pytest.approx(4.1 - FRONT, abs=0.2)
+        # The near cells are seen free (the far ones still as hazards) until the brake is released.
+        while memory.update(frame(patch[5:], corridor_m=2.5), 0.0, 0.0, CFG).detected:
+            pass
+        assert memory.clock_s < 1.5
+        # At once the corridor reaches the far cells (5.1-6.1 m), confirmed long ago.
+        far = memory.update(frame(patch[5:], corridor_m=5.0), 0.0, 0.0, CFG)
+        assert far.detected is brakes, hold
+        assert memory.held is not brakes
+
+
 def _release(memory: HazardMemory, xy=(5.1, 0.1), speed=0.0) -> None:
     """Confirms a hazard at ``xy`` (3 views, braking), then releases it with free views."""
     assert [memory.update(frame([xy]), speed, 0.0, CFG).detected for _ in range(3)][-1]

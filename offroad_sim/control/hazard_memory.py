@@ -15,22 +15,27 @@ rate (what wheel encoders and a gyro give; no global pose is used):
   waiting in front of a rock that the model, up close, takes for trail keeps waiting).
 
 A hazard counts for braking once its cell holds ``confirm_frames`` units, and keeps counting until
-its evidence is gone. A confirmed cell seen as a hazard inside the stopping corridor (it brakes
-the vehicle) gets ``max_evidence``, so that releasing the brake takes ``max_evidence`` views of it
-free (hysteresis: a real obstacle whose confidence flickers while the vehicle waits in front
-of it, or that the model takes for trail in the last close-up frames before it passes under the
-image, is not released after a few doubtful frames; released that way, the pilot drove into rocks
-at 1-3 m/s on rock_on_trail worlds 600 and 624). Hazards are seen from
-``grid_x_max_m`` (15 m) on, far beyond the stopping corridor, so a real obstacle is confirmed long
-before the corridor reaches it, while a label flicker close to the vehicle is not.
+its evidence is gone. A confirmed cell inside the stopping corridor that starts braking the vehicle,
+or is seen as a hazard again while it brakes, gets ``max_evidence``, so that releasing the brake
+takes ``max_evidence`` views of it free (hysteresis: a real obstacle whose confidence flickers
+while the vehicle waits in front of it, or that the model takes for trail in the last close-up
+frames before it passes under the image, is not released after a few doubtful frames; released that
+way, the pilot drove into rocks at 1-3 m/s on rock_on_trail worlds 600 and 624; given it only when
+seen again, a rock confirmed from afar with 3 units and missed close up was released after 3 free
+views, 2.8 m before it, on world 1437). Hazards are seen from ``grid_x_max_m`` (15 m) on, far
+beyond the stopping corridor, so a real obstacle is confirmed long before the corridor reaches it,
+while a label flicker close to the vehicle is not.
 
-No bursts: once a hazard's brake was released, its cells (and their neighbours) do not brake again
-for ``rebrake_hold_s`` unless the corridor changed: a hazard in cells that did not hold the brake
-brakes at once, and so does a released one that came within the braking distance
-``v^2 / (2 a)`` (``a`` the corridor's braking deceleration), so a real obstacle is never driven into.
-Without the hold, a patch of mud whose labels flicker brakes, is released after ``max_evidence``
-free views and is confirmed again a few frames later: two braking onsets a fraction of a second
-apart.
+No bursts: once a hazard's brake was released, its patch (the braking cells, the remembered hazard
+cells linked to them by chains of cells at most ``rebrake_radius_m`` apart, and the cells within
+that radius of them) does not brake again for ``rebrake_hold_s`` unless the corridor changed: a
+hazard in cells outside the patch brakes at once, and so does a released one that came within the
+braking distance ``v^2 / (2 a)`` (``a`` the corridor's braking deceleration), so a real obstacle is
+never driven into. Without the hold, a patch of mud whose labels flicker brakes, is released after
+``max_evidence`` free views and is confirmed again a few frames later: two braking onsets a
+fraction of a second apart. The patch, not only the braking cells: a 2 m mud patch taken for an
+obstacle braked the vehicle with its near cells; released, its far cells entered the corridor and
+braked again 1 s later (trail_rough world 1415).
 """
 
 from __future__ import annotations
@@ -59,6 +64,8 @@ class HazardMemoryConfig:
         keep_behind_m: cells farther than this behind the rear axle are dropped [m].
         rebrake_hold_s: after a release, the released cells brake again only this much later, or
             within the braking distance [s].
+        rebrake_radius_m: hazard cells this close to a released patch (along each axis) belong to
+            it [m].
     """
 
     confirm_frames: int = 3
@@ -68,6 +75,7 @@ class HazardMemoryConfig:
     cell_m: float = 0.2
     keep_behind_m: float = 2.0
     rebrake_hold_s: float = 1.0
+    rebrake_radius_m: float = 0.4
 
     def __post_init__(self) -> None:
         if self.confirm_frames < 1:
@@ -78,6 +86,8 @@ class HazardMemoryConfig:
             raise ValueError(f"rebrake_hold_s must be >= 0, got {self.rebrake_hold_s}")
         if self.cell_m <= 0.0:
             raise ValueError(f"cell_m must be positive, got {self.cell_m}")
+        if self.rebrake_radius_m < 0.0:
+            raise ValueError(f"rebrake_radius_m must be >= 0, got {self.rebrake_radius_m}")
 
 
 DEFAULT_HAZARD_MEMORY = HazardMemoryConfig()
@@ -85,7 +95,15 @@ DEFAULT_HAZARD_MEMORY = HazardMemoryConfig()
 
 _CODE_OFFSET = 1 << 20  # cell indices are stored as (kx + OFFSET) * BASE + (ky + OFFSET)
 _CODE_BASE = 1 << 21
-_NEIGHBOURS = np.array([dx * _CODE_BASE + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+
+
+def _square(radius: int) -> np.ndarray:
+    """Code offsets of the cells within ``radius`` cells along each axis."""
+    steps = range(-radius, radius + 1)
+    return np.array([dx * _CODE_BASE + dy for dx in steps for dy in steps], dtype=np.int64)
+
+
+_NEIGHBOURS = _square(1)
 
 
 class HazardMemory:
@@ -105,6 +123,7 @@ class HazardMemory:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         self.config = config
         self.dt_s = dt_s
+        self._release_square = _square(math.floor(config.rebrake_radius_m / config.cell_m + 1e-9))
         self.reset()
 
     def reset(self) -> None:
@@ -228,13 +247,15 @@ class HazardMemory:
         hits_now: np.ndarray | None = None,
     ) -> NearFieldHazard:
         """The nearest confirmed cell inside this frame's corridor, less the released cells within
-        ``rebrake_hold_s`` of their release (unless within the braking distance). Confirmed cells
-        inside it that hold a hazard cluster in this frame (codes ``hits_now``) get ``max_evidence``:
-        they brake the vehicle, and only that many free views release them."""
+        ``rebrake_hold_s`` of their release (unless within the braking distance). The braking cells
+        that did not brake at the last frame, and those that hold one of this frame's hazard
+        clusters (codes ``hits_now``), get ``max_evidence``: only that many free views release
+        them."""
         result = self._corridor_test(hazard, config, speed_mps, hits_now)
         braking = self._braking_codes
         if not result.detected and len(braking):  # released this frame
-            released = np.unique((braking[:, None] + _NEIGHBOURS[None, :]).ravel())
+            patch = _connected(braking, self._codes[self._hit], self._release_square)
+            released = np.unique((patch[:, None] + self._release_square[None, :]).ravel())
             if self._in_hold():
                 released = np.union1d(released, self._released_codes)
             self._released_codes, self._released_at_s = released, self.clock_s
@@ -242,8 +263,9 @@ class HazardMemory:
         return result
 
     def _in_hold(self) -> bool:
-        """Whether the last release was less than ``rebrake_hold_s`` ago."""
-        return self.clock_s - self._released_at_s < self.config.rebrake_hold_s - 1e-9
+        """Whether the last release was at most ``rebrake_hold_s`` ago (the scorer's burst window
+        includes its end)."""
+        return self.clock_s - self._released_at_s <= self.config.rebrake_hold_s + 1e-9
 
     def _corridor_test(
         self, hazard: NearFieldHazard, config: TraversabilityConfig, speed_mps: float, hits_now
@@ -271,10 +293,23 @@ class HazardMemory:
                 self.held = True
                 return _replace(hazard, math.inf)
             index, codes, distance = index[fresh], codes[fresh], distance[fresh]
+        renewed = ~np.isin(codes, self._braking_codes)
         if hits_now is not None:
-            self._evidence[index[np.isin(codes, hits_now)]] = cfg.max_evidence
+            renewed |= np.isin(codes, hits_now)
+        self._evidence[index[renewed]] = cfg.max_evidence
         self._braking_codes = codes
         return _replace(hazard, float(np.min(distance)))
+
+
+def _connected(seeds: np.ndarray, codes: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Sorted codes of ``seeds`` and of the cells among ``codes`` linked to them by chains of cells
+    each within ``offsets`` (code offsets) of the last."""
+    patch = frontier = np.unique(seeds)
+    while len(frontier):
+        near = np.unique((frontier[:, None] + offsets[None, :]).ravel())
+        frontier = np.setdiff1d(codes[np.isin(codes, near)], patch)
+        patch = np.union1d(patch, frontier)
+    return patch
 
 
 def _replace(hazard: NearFieldHazard, distance_m: float) -> NearFieldHazard:

@@ -327,6 +327,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offroad_sim.eval import bench
+    from offroad_sim.io import write_json
 
     before = None
     if args.compare:
@@ -342,6 +343,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 {k: {m: v for m, v in r.items() if m != "rss_mb"} for k, r in result.items()}, indent=2
             )
         )
+        return 0
+    if args.long_world:
+        result = bench.long_world_costs()
+        write_json(args.out, result)
+        print(json.dumps(result, indent=2))
         return 0
     result = bench.run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
     print(json.dumps({k: v for k, v in result["summary"].items() if k != "targets"}, indent=2))
@@ -702,6 +708,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="memory soak instead: closed-loop steps with resets, then trail_long",
     )
     p.add_argument("--soak-steps", type=_positive_int, default=10_000, help="closed-loop steps of the soak")
+    p.add_argument(
+        "--long-world",
+        action="store_true",
+        help="only the frame cost of trail_long against trail_easy and against a 150 m trail_long",
+    )
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -220,6 +220,28 @@ def test_bench_compare_rejects_a_file_that_is_not_a_bench_json(tmp_path, capsys)
     assert not (tmp_path / "b.json").exists()
 
 
+def test_a_scenario_scaled_to_another_length_keeps_its_content_per_metre():
+    from offroad_sim.eval.bench import scaled_to_length
+    from offroad_sim.world import load_scenario
+
+    full, short = load_scenario("trail_long"), scaled_to_length("trail_long", 150.0)
+    assert short.trail.length_m == 150.0 and full.trail.length_m == 1000.0
+    assert short.confounders.shadow_trees == round(full.confounders.shadow_trees * 0.15)
+    assert short.obstacles.rocks_beside_trail == round(full.obstacles.rocks_beside_trail * 0.15)
+    assert short.vegetation == full.vegetation and short.sun == full.sun  # densities stay
+
+
+def test_frame_cost_by_world_times_every_world_and_seed():
+    from offroad_sim.eval.bench import frame_cost_by_world, scaled_to_length
+
+    worlds = {"easy": "trail_easy", "long_60m": scaled_to_length("trail_long", 60.0)}
+    costs = frame_cost_by_world(worlds, seeds=(0, 1), px=32, points=2, repeats=1)
+    assert set(costs) == {"easy", "long_60m"}
+    for c in costs.values():
+        assert len(c["per_seed_ms"]) == 2 and all(0.0 < t < 10_000 for t in c["per_seed_ms"])
+        assert c["frame_ms_median"] > 0.0 and len(c["ngeom"]) == 2
+
+
 def test_camera_px_error_names_the_range(capsys):
     import pytest
 

@@ -1,7 +1,7 @@
-# The default stack on trail_long (1 km a world), world seeds 1500-1502 (unseen, untuned): 3 km.
+# The default stack on trail_long (1 km a world), world seeds 1500-1505 (unseen, untuned): 6 km.
 campaign: default_stack_long_1500
 scenarios: [trail_long]
-seeds: "1500:1503"
+seeds: "1500:1506"
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

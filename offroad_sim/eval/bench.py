@@ -153,21 +153,89 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
 # --------------------------------------------------------------------------- long worlds
 
 
-def frame_cost_along(
-    scenario: str, seed: int = 0, px: int = 128, points: int = 12, repeats: int = 10
+COUNT_FIELDS = {  # per-world counts of a scenario: scaled with the trail's length
+    "obstacles": ("rocks_beside_trail", "rocks_on_trail", "logs_on_trail"),
+    "confounders": ("shadow_trees", "mud_patches", "puddles", "leaf_litter"),
+}
+
+
+def scaled_to_length(scenario: str, length_m: float):
+    """``scenario`` with its trail cut (or stretched) to ``length_m`` and its per-world counts
+    (rocks, logs, confounders) scaled with it: the same content per metre of trail. Densities per
+    hectare are unchanged."""
+    import dataclasses
+
+    from offroad_sim.world import load_scenario
+
+    sc = load_scenario(scenario)
+    factor = length_m / sc.trail.length_m
+    changes = {"name": f"{sc.name}_{length_m:g}m", "trail": dataclasses.replace(sc.trail, length_m=length_m)}
+    for part, fields in COUNT_FIELDS.items():
+        spec = getattr(sc, part)
+        changes[part] = dataclasses.replace(spec, **{f: round(getattr(spec, f) * factor) for f in fields})
+    return dataclasses.replace(sc, **changes)
+
+
+def frame_cost_by_world(
+    worlds: dict[str, Any], seeds=(0, 1, 2), px: int = 128, points: int = 12, repeats: int = 5
 ) -> dict:
-    """Median ms of a full frame (RGB, depth, labels) at ``points`` places spread along the whole
-    trail, and the model's geom count."""
-    world = generate_world(scenario, seed)
-    sim = Simulation(world, camera_spec_for(world, px, px))
+    """Median ms of a full frame (RGB, depth, labels) of each world, ``points`` places spread along
+    its trail, for every scenario in ``worlds`` (label -> scenario) and seed. The frames are timed
+    round-robin over all worlds, one frame at a time, so that machine noise hits every world alike.
+
+    Returns ``{label: {"frame_ms_median", "per_seed_ms", "ngeom"}}``."""
+    sims, places, times = {}, {}, {}
     try:
-        ms = []
-        for s in np.linspace(5.0, world.trail.length_m - 10.0, points):
-            sim.reset(Pose2(*world.trail.point_at(float(s))))
-            ms.append(_median_ms(sim.render_front, repeats, warmup=2))
-        return {"scenario": scenario, "frame_ms_median": float(np.median(ms)), "ngeom": int(sim.model.ngeom)}
+        for label, scenario in worlds.items():
+            for seed in seeds:
+                world = generate_world(scenario, seed)
+                sim = Simulation(world, camera_spec_for(world, px, px))
+                sims[label, seed] = sim
+                places[label, seed] = [
+                    Pose2(*world.trail.point_at(float(s)))
+                    for s in np.linspace(5.0, world.trail.length_m - 10.0, points)
+                ]
+                times[label, seed] = []
+        rounds = tqdm(range(repeats + 1), desc="frame cost by world", unit="round", leave=False)
+        for r in rounds:
+            for k in range(points):
+                for key, sim in sims.items():
+                    sim.reset(places[key][k])
+                    sim.render_front()  # warm-up frame at this place
+                    t0 = time.perf_counter()
+                    sim.render_front()
+                    if r:  # round 0 warms every world up
+                        times[key].append((time.perf_counter() - t0) * 1e3)
     finally:
-        sim.close()
+        for sim in sims.values():
+            sim.close()
+    out = {}
+    for label in worlds:
+        per_seed = [float(np.median(times[label, seed])) for seed in seeds]
+        out[label] = {
+            "frame_ms_median": float(np.median([t for seed in seeds for t in times[label, seed]])),
+            "per_seed_ms": per_seed,
+            "ngeom": [int(sims[label, seed].model.ngeom) for seed in seeds],
+        }
+    return out
+
+
+def long_world_costs(seeds=(0, 1, 2), repeats: int = 5) -> dict:
+    """trail_long against trail_easy (issue 12's target) and against trail_long's own content on a
+    150 m trail (what world size alone costs), timed together; ratios per seed and of the medians."""
+    worlds = {
+        "trail_easy": "trail_easy",
+        "trail_long": "trail_long",
+        "trail_long_150m": scaled_to_length("trail_long", 150.0),
+    }
+    costs = frame_cost_by_world(worlds, seeds=seeds, repeats=repeats)
+    for ref in ("trail_easy", "trail_long_150m"):
+        costs[f"ratio_vs_{ref}"] = costs["trail_long"]["frame_ms_median"] / costs[ref]["frame_ms_median"]
+        costs[f"ratio_vs_{ref}_per_seed"] = [
+            a / b for a, b in zip(costs["trail_long"]["per_seed_ms"], costs[ref]["per_seed_ms"], strict=True)
+        ]
+    costs["seeds"] = list(seeds)
+    return costs
 
 
 # --------------------------------------------------------------------------- PPO
@@ -358,12 +426,7 @@ def run_benchmark(
         long_world = ppo = ppo_fresh = None
         policy_training = {}
     else:
-        long_world = {
-            "trail_easy": frame_cost_along("trail_easy"),
-            "trail_long": frame_cost_along("trail_long"),
-        }
-        easy_ms, long_ms = (long_world[k]["frame_ms_median"] for k in ("trail_easy", "trail_long"))
-        long_world["ratio"] = None if long_ms is None else long_ms / easy_ms
+        long_world = long_world_costs()
         ppo = ppo_env_steps_per_s()
         ppo_fresh = ppo_env_steps_per_s(world_seeds=None)
         policy_training = {
@@ -394,8 +457,11 @@ def run_benchmark(
             for k, v in policy_training.items()
         },
         "trail_long_frame_cost_ratio": None
-        if long_world is None or long_world["ratio"] is None
-        else round(long_world["ratio"], 3),
+        if long_world is None
+        else round(long_world["ratio_vs_trail_easy"], 3),
+        "trail_long_vs_150m_frame_cost_ratio": None
+        if long_world is None
+        else round(long_world["ratio_vs_trail_long_150m"], 3),
     }
     summary["targets"] = _check_targets(summary)
     summary["table"] = [

@@ -207,6 +207,15 @@ def test_a_case_ends_at_the_window_end_a_standstill_or_a_collision():
     assert criteria.should_end(_trace([5.0] * 20), 17.0, 60.0) is False
     assert criteria.should_end(_trace([5.0] * 5 + [0.0] * 11), 17.0, 60.0) is True  # still for 1 s
     assert criteria.should_end(_trace([5.0] * 5, collide_at=4), 17.0, 60.0) is True
+    assert criteria.should_end(_trace([5.0] * 5 + [0.0] * 9), 17.0, 60.0) is False  # still for 0.9 s
+    # Called after every step, it ends a drive at its first standstill of 1 s, as measure() counts it.
+    speeds = [5.0] * 4 + [0.0] * 6 + [2.0] * 3 + [0.0] * 12 + [3.0] * 5
+    trace = _trace(speeds)
+    first = next(k for k in range(1, len(trace) + 1) if criteria.should_end(trace[:k], 17.0, 60.0))
+    assert (
+        speeds[first - 11 : first] == [0.0] * 11
+        and criteria.measure(trace[:first], 1.0, 2.0, 17.0)["stopped"]
+    )
 
 
 def test_baseline_comparison_finds_regressions_and_improvements():

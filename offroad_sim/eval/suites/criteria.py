@@ -109,10 +109,26 @@ def _held_still(trace: list[TraceStep]) -> bool:
     return False
 
 
+def _still_for(trace: list[TraceStep]) -> float:
+    """How long the speed has stayed below STANDSTILL_MPS up to the last step [s] (0 if moving)."""
+    if not trace or trace[-1].speed_mps >= STANDSTILL_MPS:
+        return 0.0
+    k = len(trace) - 1
+    while k > 0 and trace[k - 1].speed_mps < STANDSTILL_MPS:
+        k -= 1
+    return trace[-1].t - trace[k].t
+
+
 def should_end(trace: list[TraceStep], window_end_s_m: float, limit_s: float) -> bool:
-    """Whether the case is over after the last step of ``trace``."""
+    """Whether the case is over after the last step of ``trace``. Called after every step, it
+    looks back only over the current standstill (a case ends at its first long enough one)."""
     last = trace[-1]
-    return last.collision or last.front_s_m >= window_end_s_m or last.t >= limit_s or _held_still(trace)
+    return (
+        last.collision
+        or last.front_s_m >= window_end_s_m
+        or last.t >= limit_s
+        or _still_for(trace) >= STANDSTILL_HOLD_S - 1e-9
+    )
 
 
 def verdict(expect: str, m: dict[str, Any]) -> tuple[bool, str]:

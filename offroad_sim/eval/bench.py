@@ -9,6 +9,7 @@ their ratios to it (``--compare BEFORE.json``). Targets belong here, never in te
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import platform
@@ -22,7 +23,8 @@ from tqdm import tqdm
 
 from offroad_sim.io import write_json
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
-from offroad_sim.world import Pose2, generate_world
+from offroad_sim.world import Pose2, generate_world, load_scenario
+from offroad_sim.world.scenario import Scenario
 
 SIZES = (64, 128, 256)
 SHADOWS = ("baked", "realtime", "off")
@@ -159,14 +161,10 @@ COUNT_FIELDS = {  # per-world counts of a scenario: scaled with the trail's leng
 }
 
 
-def scaled_to_length(scenario: str, length_m: float):
+def scaled_to_length(scenario: str, length_m: float) -> Scenario:
     """``scenario`` with its trail cut (or stretched) to ``length_m`` and its per-world counts
     (rocks, logs, confounders) scaled with it: the same content per metre of trail. Densities per
     hectare are unchanged."""
-    import dataclasses
-
-    from offroad_sim.world import load_scenario
-
     sc = load_scenario(scenario)
     factor = length_m / sc.trail.length_m
     changes = {"name": f"{sc.name}_{length_m:g}m", "trail": dataclasses.replace(sc.trail, length_m=length_m)}

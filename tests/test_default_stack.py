@@ -10,6 +10,10 @@ Session 7's report worlds left two failures, both fixed in the hazard memory: ro
 1437 (a rock confirmed from afar, missed close up, released 2.8 m before it: a collision) and
 trail_rough world 1415 (a mud patch taken for an obstacle braked again 1.0 s after its release: a
 burst).
+
+Session 8's report worlds left rock_on_trail world 1730: a rock the colour of the trail, which the
+segmenter labels trail; the pilot never braked and hit it. Since session 9 the pilot also counts
+trail-labelled pixels whose depth rises from the ground like an object's face.
 """
 
 from __future__ import annotations
@@ -85,6 +89,14 @@ def test_a_rock_confirmed_from_afar_and_missed_close_up_still_stops_the_vehicle(
     assert score["collisions"] == 0 and score["missed_hazards"] == 0, score["events"]
     assert score["justified_brakes"] >= 1 and score["phantom_brakes"] == 0, score["events"]
     assert score["time_s"] < 11.0  # it came to a stop in front of the rock
+
+
+def test_a_rock_the_segmenter_takes_for_trail_stops_the_vehicle():
+    rec = _drive(None, until_s=6.0, scenario="rock_on_trail", seed=1730, wait=True)
+    score = rec.score
+    assert score["collisions"] == 0 and score["missed_hazards"] == 0, score["events"]
+    assert score["justified_brakes"] >= 1 and score["phantom_brakes"] == 0, score["events"]
+    assert np.hypot(*(rec.trajectory[-1] - rec.trajectory[-2])) < 0.01  # standing in front of it
 
 
 def test_a_released_mud_patch_does_not_brake_again_within_a_second():

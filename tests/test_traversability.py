@@ -19,6 +19,7 @@ from offroad_sim.traversability import (
     hazard_pixels,
     heading_error_deg,
     near_field_hazard,
+    raised_pixels,
 )
 from offroad_sim.vehicle import CORRIDOR
 
@@ -41,6 +42,29 @@ def flat_ground_depth(camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     depth = np.full(dirs_z.shape, 1000.0)
     depth[ground] = -camera.height_m / dirs_z[ground]
     return depth.astype(np.float32), ground
+
+
+def ray_cast(camera: CameraSpec, wall_x_m: float, wall_h_m: float, wall_half_w_m: float = 0.4,
+             ramp_from_m: float = math.inf, grade: float = 0.0) -> np.ndarray:  # fmt: skip
+    """Planar depth [m] of ground z = 0 that climbs at ``grade`` beyond ``ramp_from_m``, with a wall
+    ``wall_h_m`` high across |y| <= ``wall_half_w_m`` at x = ``wall_x_m`` (vehicle frame); 1000 m for sky.
+
+    Rays have unit z in the camera frame, so the ray parameter of a hit is its planar depth."""
+    d = camera.rays_vehicle
+    ox, oz = camera.forward_m, camera.height_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[..., 2] < 0.0, -oz / d[..., 2], np.inf)
+        # the ramp z = grade * (x - ramp_from): oz + t dz = grade (ox + t dx - ramp_from)
+        t_ramp = (grade * (ox - ramp_from_m) - oz) / (d[..., 2] - grade * d[..., 0])
+        on_ramp = (t_ramp > 0.0) & (ox + t_ramp * d[..., 0] > ramp_from_m)
+        t = np.where(on_ramp & (t_ramp < t) | on_ramp & ~np.isfinite(t), t_ramp, t)
+        t = np.where((ox + t * d[..., 0] < ramp_from_m) | on_ramp, t, np.inf)
+        t_wall = (wall_x_m - ox) / d[..., 0]
+        z_wall = oz + t_wall * d[..., 2]
+        hit_wall = (t_wall > 0.0) & (t_wall < t) & (z_wall >= 0.0) & (z_wall <= wall_h_m)
+        hit_wall &= np.abs(t_wall * d[..., 1]) <= wall_half_w_m
+    t = np.where(hit_wall, t_wall, t)
+    return np.where(np.isfinite(t), t, 1000.0).astype(np.float32)
 
 
 def scene_with_box(
@@ -314,3 +338,46 @@ def test_hazard_pixels_drop_the_bottom_row_of_each_region():
         TraversabilityConfig(hazard_erode_px=-1)
     with pytest.raises(ValueError, match="hazard_side_margin_m"):
         TraversabilityConfig(hazard_side_margin_m=2.0)
+
+
+def _trail_labels(depth: np.ndarray) -> np.ndarray:
+    return np.where(depth < 1000.0, SMOOTH_TRAIL, SKY).astype(np.uint8)
+
+
+def test_a_trail_coloured_rock_face_is_a_hazard_with_depth():
+    """The segmenter labels a rock the colour of the trail as trail; depth shows it rise."""
+    depth = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.3)
+    labels = _trail_labels(depth)
+    hazard = near_field_hazard(labels, CAMERA, depth=depth)
+    assert hazard.detected
+    assert hazard.distance_m == pytest.approx(4.5 - CORRIDOR.front_offset_m, abs=0.25)
+    assert hazard.grid.raised.sum() == hazard.grid.non_traversable.sum() > 10
+    # Without depth, or with the test off, the same labels are free trail.
+    assert not near_field_hazard(labels, CAMERA).detected
+    assert near_field_hazard(labels, CAMERA).grid.raised is None
+    off = TraversabilityConfig(obstacle_min_rise_m=0.0)
+    assert not near_field_hazard(labels, CAMERA, depth=depth, config=off).detected
+    # Labelled obstacle, the face counts once, as a label hit: nothing is added for its rise.
+    points = CAMERA.backproject(depth)
+    face = (np.abs(points[..., 0] - 4.5) < 1e-3) & (points[..., 2] > 1e-3)
+    labelled = np.where(face, OBSTACLE, labels).astype(np.uint8)
+    seen = near_field_hazard(labelled, CAMERA, depth=depth)
+    assert seen.detected and seen.grid.raised.sum() == 0
+
+
+def test_a_low_step_a_steep_grade_and_other_labels_do_not_rise():
+    points = lambda depth: CAMERA.backproject(depth)  # noqa: E731
+    kerb = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.06)  # lower than obstacle_min_rise_m
+    assert not raised_pixels(_trail_labels(kerb), points(kerb), kerb < 1000.0).any()
+    # a grade of 0.45 from 3 m on, seen from level ground: rise over run stays under 1
+    ramp = ray_cast(CAMERA, wall_x_m=50.0, wall_h_m=0.0, ramp_from_m=3.0, grade=0.45)
+    assert (ramp < 1000.0).mean() > (kerb < 1000.0).mean()  # the ramp hides sky: it was hit
+    assert not raised_pixels(_trail_labels(ramp), points(ramp), ramp < 1000.0).any()
+    assert not near_field_hazard(_trail_labels(ramp), CAMERA, depth=ramp, speed_mps=5.0).detected
+    # the rock face, labelled grass (or anything but trail), is left to the segmenter
+    rock = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.3)
+    grass = np.where(rock < 1000.0, GRASS, SKY).astype(np.uint8)
+    assert not raised_pixels(grass, points(rock), rock < 1000.0).any()
+    assert raised_pixels(_trail_labels(rock), points(rock), rock < 1000.0).any()
+    with pytest.raises(ValueError, match="obstacle_min_slope"):
+        TraversabilityConfig(obstacle_min_slope=0.0)

@@ -127,7 +127,8 @@ def _ground_panel(
 ) -> np.ndarray:
     """Top-down view of the pilot's ground grid, forward = up, rear axle at the bottom centre.
 
-    Grey: ground seen traversable this frame; orange: this frame's hazard clusters; dark red /
+    Grey: ground seen traversable this frame; orange: this frame's hazard clusters; magenta: the
+    cells of those that hold pixels labelled trail but rising from the ground (depth); dark red /
     red: the memory's hazard cells before / after confirmation; grey outline: the stopping corridor;
     white outline: the part of it where hazards brake (``hazard_margin_m`` and
     ``hazard_side_margin_m`` inside).
@@ -142,9 +143,12 @@ def _ground_panel(
         return ((y_max - y) * scale).astype(int), ((x_max - x) * scale).astype(int)
 
     cell = max(1, int(round(grid.cell_m * scale)))
+    clusters = clustered_cells(grid.non_traversable, config)
+    raised = np.zeros_like(clusters) if grid.raised is None else clusters & (grid.raised > 0)
     for mask, colour in (
         (grid.traversable > 0, (90, 90, 90)),
-        (clustered_cells(grid.non_traversable, config), (255, 150, 0)),
+        (clusters, (255, 150, 0)),
+        (raised, (255, 0, 255)),
     ):
         ix, iy = np.nonzero(mask)
         cols, rows = to_px(x_min + (ix + 1) * grid.cell_m, y_min + (iy + 1) * grid.cell_m)

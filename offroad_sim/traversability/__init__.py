@@ -7,7 +7,13 @@ from __future__ import annotations
 
 from offroad_sim.traversability.config import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.estimate import TraversabilityEstimate, estimate
-from offroad_sim.traversability.hazard import GroundGrid, NearFieldHazard, hazard_pixels, near_field_hazard
+from offroad_sim.traversability.hazard import (
+    GroundGrid,
+    NearFieldHazard,
+    hazard_pixels,
+    near_field_hazard,
+    raised_pixels,
+)
 from offroad_sim.traversability.heading import Heading, centroid_heading, heading_error_deg
 from offroad_sim.traversability.path import PathFit, TrailRegion, fit_path, main_trail_region, project_path
 
@@ -27,5 +33,6 @@ __all__ = [
     "heading_error_deg",
     "main_trail_region",
     "near_field_hazard",
+    "raised_pixels",
     "project_path",
 ]

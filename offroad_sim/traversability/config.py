@@ -41,6 +41,14 @@ class TraversabilityConfig:
         hazard_cluster_cells: radius of that neighbourhood in cells (1 = 3 x 3 cells).
         hazard_min_confidence: non-traversable pixels with max-softmax confidence below this are not counted as
             hazard hits (only when a confidence map is given).
+        obstacle_min_rise_m: with depth, a pixel labelled trail counts as non-traversable when its point
+            stands at least this high over the point of a pixel up to ``obstacle_max_rows`` below it,
+            and rises more steeply than ``obstacle_min_slope`` from it: the face of an object the
+            segmenter took for trail (a rock the colour of the trail). Ground is flat at that scale:
+            shadows, mud and puddles never rise. 0 turns the test off [m].
+        obstacle_min_slope: the rise over horizontal run that makes such a pair an obstacle face
+            (1 = 45 deg; trail grades, also seen from a vehicle on the opposite grade, stay under 0.5).
+        obstacle_max_rows: how many image rows below a pixel the test looks for the foot of its face.
         corridor: the stopping corridor tested for hazards.
     """
 
@@ -61,6 +69,9 @@ class TraversabilityConfig:
     min_hazard_hits: int = 4
     hazard_cluster_cells: int = 1
     hazard_min_confidence: float = 0.95
+    obstacle_min_rise_m: float = 0.1
+    obstacle_min_slope: float = 1.0
+    obstacle_max_rows: int = 6
     corridor: StoppingCorridor = CORRIDOR
 
     def __post_init__(self) -> None:
@@ -75,6 +86,11 @@ class TraversabilityConfig:
         if not 0.0 <= self.hazard_side_margin_m < self.corridor.half_width_m:
             raise ValueError(
                 f"hazard_side_margin_m must lie in [0, {self.corridor.half_width_m}), got {self.hazard_side_margin_m}"
+            )
+        if self.obstacle_min_rise_m < 0.0 or self.obstacle_min_slope <= 0.0 or self.obstacle_max_rows < 1:
+            raise ValueError(
+                "obstacle_min_rise_m must be >= 0, obstacle_min_slope > 0 and obstacle_max_rows >= 1, got "
+                f"{self.obstacle_min_rise_m}, {self.obstacle_min_slope}, {self.obstacle_max_rows}"
             )
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")

@@ -13,6 +13,7 @@ from offroad_sim.classes import NON_TRAVERSABLE_LUT, SKY, TRAVERSABLE_LUT
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.traversability.config import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.labels import as_label_map, class_mask
+from offroad_sim.traversability.path import TRAIL_LUT
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +32,8 @@ class GroundGrid:
         traversable: (nx, ny) int counts of traversable pixels.
         unconfident: (nx, ny) int counts of non-traversable pixels left out of ``non_traversable``
             for their low confidence (zeros without a confidence threshold).
+        raised: (nx, ny) int counts of the pixels in ``non_traversable`` that are there because they
+            rise from the ground (:func:`raised_pixels`), not for their label; None without depth.
     """
 
     cell_m: float
@@ -39,6 +42,7 @@ class GroundGrid:
     non_traversable: np.ndarray
     traversable: np.ndarray
     unconfident: np.ndarray
+    raised: np.ndarray | None = None
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
@@ -113,6 +117,39 @@ def hazard_pixels(labels: np.ndarray, config: TraversabilityConfig = DEFAULT_CON
     return kept
 
 
+def raised_pixels(
+    labels: np.ndarray, points: np.ndarray, valid: np.ndarray, config: TraversabilityConfig = DEFAULT_CONFIG
+) -> np.ndarray:
+    """H x W bool: trail-labelled pixels on the face of something that rises from the ground.
+
+    A pixel is raised when, for some k in 1..``obstacle_max_rows``, its point stands at least
+    ``obstacle_min_rise_m`` over the point of the pixel k rows below it and the rise exceeds
+    ``obstacle_min_slope`` times the horizontal distance between the two (a positive-obstacle test
+    on point pairs, as in stereo obstacle detection). Terrain, however hilly, rises gently; a
+    shadow, mud or a puddle does not rise at all. So this catches an object the segmenter labelled
+    trail and never a flat confounder.
+
+    Args:
+        labels: H x W label ids.
+        points: H x W x 3 points (x forward, y left, z up) in the vehicle frame [m].
+        valid: H x W bool, pixels whose point is known.
+        config: ``obstacle_min_rise_m`` (0: nothing is raised), slope and rows.
+    """
+    labels = as_label_map(labels)
+    raised = np.zeros(labels.shape, dtype=bool)
+    if config.obstacle_min_rise_m <= 0.0:
+        return raised
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    candidate = TRAIL_LUT[labels] & valid
+    for k in range(1, min(config.obstacle_max_rows, labels.shape[0] - 1) + 1):
+        rise = z[:-k] - z[k:]
+        run = np.hypot(x[:-k] - x[k:], y[:-k] - y[k:])
+        with np.errstate(invalid="ignore"):
+            face = (rise >= config.obstacle_min_rise_m) & (rise > config.obstacle_min_slope * run)
+        raised[:-k] |= face & candidate[:-k] & valid[k:]
+    return raised
+
+
 def near_field_hazard(
     labels: np.ndarray,
     camera: CameraSpec,
@@ -127,7 +164,8 @@ def near_field_hazard(
     Pixels are placed with ``camera.backproject`` when ``depth`` (planar, metres) is given, else on
     the flat ground (``camera.ground_points``). Sky pixels, pixels with depth outside
     (0, ``far_limit_m``), points higher than ``clearance_height_m`` (with depth) and pixels off the grid
-    are skipped. Non-traversable pixels count as in :func:`hazard_pixels`. A cell is a hazard when it
+    are skipped. Non-traversable pixels count as in :func:`hazard_pixels`; with depth, so do the
+    trail-labelled pixels of :func:`raised_pixels` (whatever their confidence). A cell is a hazard when it
     holds a non-traversable pixel inside the corridor (``hazard_side_margin_m`` inside its sides) and its neighbourhood (``hazard_cluster_cells``) holds
     at least ``min_hazard_hits`` of them. Corridor parts beyond ``grid_x_max_m`` are not seen.
 
@@ -151,6 +189,10 @@ def near_field_hazard(
         z = camera.height_m + ray_z * d
         # Points above the vehicle's clearance (tree canopies over the trail) block nothing.
         valid = (flat_labels != SKY) & (d > 0.0) & (d < config.far_limit_m) & (z < config.clearance_height_m)
+        shape = np.shape(labels)[:2]
+        raised = raised_pixels(
+            labels, np.stack([x, y, z], axis=-1).reshape(*shape, 3), valid.reshape(shape), config
+        )
 
     nx = math.ceil(config.grid_x_max_m / config.grid_cell_m - 1e-9)
     ny = math.ceil(2.0 * config.grid_y_half_m / config.grid_cell_m - 1e-9)
@@ -166,7 +208,11 @@ def near_field_hazard(
     if confidence is not None and config.hazard_min_confidence > 0.0:
         unconfident = blocked & (confidence.ravel()[on_grid] < config.hazard_min_confidence)
         blocked &= ~unconfident
-    free = class_mask(point_labels, TRAVERSABLE_LUT)
+    rises = None
+    if depth is not None:
+        rises = raised.ravel()[on_grid] & ~blocked
+        blocked |= rises
+    free = class_mask(point_labels, TRAVERSABLE_LUT) & ~blocked
     grid = GroundGrid(
         cell_m=config.grid_cell_m,
         x_min_m=0.0,
@@ -174,6 +220,7 @@ def near_field_hazard(
         non_traversable=np.bincount(cell[blocked], minlength=nx * ny).reshape(nx, ny),
         traversable=np.bincount(cell[free], minlength=nx * ny).reshape(nx, ny),
         unconfident=np.bincount(cell[unconfident], minlength=nx * ny).reshape(nx, ny),
+        raised=None if rises is None else np.bincount(cell[rises], minlength=nx * ny).reshape(nx, ny),
     )
 
     corridor = config.corridor

@@ -18,6 +18,7 @@ from offroad_sim.eval.suites import criteria
 from offroad_sim.eval.suites.runner import compare, junit_xml, run_suite
 from offroad_sim.eval.suites.spec import SuiteError, load_suite, suite_from_dict
 from offroad_sim.world.placement import START_FRONT_S_M, Placement, case_world, element_span_s
+from offroad_sim.world.scenario import ScenarioError
 from offroad_sim.world.types import CONFOUNDER_BITS
 
 # Three cases: a shadow to ignore, a rock to stop for, and a "gap" narrower than the vehicle, which no
@@ -82,6 +83,26 @@ def test_case_world_holds_the_element_and_nothing_else_on_the_trail(kind):
         assert (world.occupancy[at] == OBSTACLE).any()
 
 
+def test_a_placed_rock_or_log_takes_the_colour_it_is_given():
+    for kind, count in (("rock", 1), ("log", 1), ("gap", 2)):
+        plain = case_world("trail_easy", 4, Placement(kind, at_m=15.0))
+        tinted = case_world("trail_easy", 4, Placement(kind, at_m=15.0, rgb=(0.63, 0.56, 0.44)))
+        # the colour changes nothing else: same props in the same places, same ground
+        assert [(p.kind, p.x, p.y) for p in plain.props] == [(p.kind, p.x, p.y) for p in tinted.props]
+        assert np.array_equal(plain.classes, tinted.classes)
+        assert np.array_equal(plain.occupancy, tinted.occupancy)
+        changed = [t for p, t in zip(plain.props, tinted.props, strict=True) if p.parts != t.parts]
+        assert len(changed) == count and all(p.kind in ("rock", "log") for p in changed)
+        assert all(part.rgba == (0.63, 0.56, 0.44, 1.0) for p in changed for part in p.parts)
+    for bad, match in (
+        ({"kind": "mud", "rgb": (0.5, 0.5, 0.5)}, "only rock, log, gap take a colour"),
+        ({"kind": "rock", "rgb": (0.5, 0.5)}, r"three numbers in \[0, 1\]"),
+        ({"kind": "rock", "rgb": (0.5, 0.5, 2.0)}, r"three numbers in \[0, 1\]"),
+    ):
+        with pytest.raises(ScenarioError, match=f"place.rgb: .*{match}"):
+            Placement(at_m=15.0, **bad)
+
+
 def element_outlines_rows(world, place):
     from offroad_sim.world.placement import element_outlines
 
@@ -132,6 +153,7 @@ def test_reset_can_start_the_vehicle_moving():
         ({"cases": [{**TINY["cases"][1], "expect": "no_brake"}]}, r"\(rock_4mps\)\.expect: a rock on the trail"),
         ({"cases": [TINY["cases"][0], TINY["cases"][0]]}, r"cases\[1\]\.id: 'shadow_4mps' is used twice"),
         ({"cases": [{**TINY["cases"][0], "scenario": "nowhere"}]}, r"\(shadow_4mps\)\.scenario: unknown scenario"),
+        ({"cases": [{**TINY["cases"][0], "place": {"kind": "shadow", "at_m": 20.0, "rgb": [0.5, 0.5, 0.5]}}]}, r"\(shadow_4mps\)\.place: rgb: only rock"),
         ({"suitte": "x"}, r"top level\.suitte: unknown key"),
     ],
 )  # fmt: skip

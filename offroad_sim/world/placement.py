@@ -20,6 +20,10 @@ Element kinds (``Placement.kind``):
   ``size_m`` across; a puddle is class puddle (traversable), mud and litter stay trail.
 * ``rock``: a rock of radius ``size_m`` on the trail; ``log``: a log of radius ``size_m`` across it.
 * ``gap``: two rocks of radius ``size_m``, one each side, with ``gap_m`` of clear trail between them.
+
+Rocks, logs and gaps take an optional ``rgb`` colour (linear RGB in [0, 1]), e.g. the trail's own
+colour for a rock that only its shape gives away; without it they get the scenario's rock or log
+colour with its usual random tint.
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ class Placement:
         size_m: extent across the trail (flat kinds), or rock / log radius [m]; None: default.
         lateral_m: offset of the element's centre from the trail centre line, left positive [m].
         gap_m: clear width between the rocks of a ``gap`` [m].
+        rgb: colour of a rock, log or gap's rocks (linear RGB in [0, 1]); None: the usual one.
     """
 
     kind: str
@@ -80,12 +85,26 @@ class Placement:
     size_m: float | None = None
     lateral_m: float = 0.0
     gap_m: float = DEFAULT_GAP_M
+    rgb: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in PLACE_KINDS:
             raise ScenarioError(
                 f"place.kind: {self.kind!r} is not allowed; allowed: {', '.join(PLACE_KINDS)}"
             )
+        if self.rgb is not None:
+            if self.kind not in SOLID_KINDS:
+                raise ScenarioError(
+                    f"place.rgb: only {', '.join(SOLID_KINDS)} take a colour, not a {self.kind}"
+                )
+            rgb = tuple(self.rgb) if isinstance(self.rgb, list | tuple) else ()
+            if len(rgb) != 3 or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 1.0 for v in rgb
+            ):
+                raise ScenarioError(
+                    f"place.rgb: {self.rgb!r} is not allowed; allowed: three numbers in [0, 1]"
+                )
+            object.__setattr__(self, "rgb", tuple(float(v) for v in rgb))
         if self.width_m is None and self.kind in FLAT_KINDS:
             object.__setattr__(self, "width_m", DEFAULT_WIDTH_M[self.kind])
         if self.size_m is None and self.kind != "shadow":
@@ -247,17 +266,22 @@ def _solid_props(world: World, placement: Placement) -> list[Prop]:
     size = float(placement.size_m)
     outlines = element_outlines(world, placement)
     rgb_rng = np.random.default_rng(np.random.SeedSequence([world.seed, 11]))
+
+    def colour(base: tuple[float, float, float]) -> tuple[float, float, float, float]:
+        tinted = gen._rgba(rgb_rng, base, 0.15)
+        return tinted if placement.rgb is None else (*placement.rgb, 1.0)
+
     if placement.kind == "log":
         cx, cy, yaw, _, _ = _frame(world, placement)
         ground = float(world.height_at(cx, cy))
         half_len = world.trail.half_width_m + LOG_OVERHANG_M
         part = PropPart("capsule", OBSTACLE, (cx, cy, ground + 0.8 * size), (size, half_len),
-                        gen._quat_lying(yaw + math.pi / 2), gen._rgba(rgb_rng, (0.4, 0.28, 0.17), 0.15), True)  # fmt: skip
+                        gen._quat_lying(yaw + math.pi / 2), colour((0.4, 0.28, 0.17)), True)  # fmt: skip
         return [Prop("log", cx, cy, (part,), outlines[0], OBSTACLE)]
     out = []
     for poly in outlines:
         x, y = (float(v) for v in poly.mean(axis=0))
         part = PropPart("ellipsoid", OBSTACLE, (x, y, float(world.height_at(x, y)) + 0.35 * size),
-                        (size, size, 0.75 * size), gen._IDENTITY, gen._rgba(rgb_rng, (0.47, 0.45, 0.42), 0.15), True)  # fmt: skip
+                        (size, size, 0.75 * size), gen._IDENTITY, colour((0.47, 0.45, 0.42)), True)  # fmt: skip
         out.append(Prop("rock", x, y, (part,), poly, OBSTACLE))
     return out

@@ -17,7 +17,7 @@ cases:
 ```
 
 ``place`` keys: ``kind`` (shadow, puddle, mud, leaf_litter, rock, log, gap), ``at_m``, and
-optionally ``width_m``, ``size_m``, ``lateral_m``, ``gap_m`` (see
+optionally ``width_m``, ``size_m``, ``lateral_m``, ``gap_m``, ``rgb`` (see
 :class:`offroad_sim.world.placement.Placement`). Every error names the file, the case (by index
 and id) and the key, with what is allowed.
 """
@@ -37,7 +37,7 @@ from offroad_sim.world.placement import PLACE_KINDS, SOLID_KINDS, Placement
 EXPECTS = ("no_brake", "stop")
 TOP_KEYS = {"suite", "description", "defaults", "cases"}
 CASE_KEYS = {"id", "expect", "scenario", "seed", "speed_mps", "place", "sun", "window_after_m", "quick"}
-PLACE_KEYS = {"kind", "at_m", "width_m", "size_m", "lateral_m", "gap_m"}
+PLACE_KEYS = {"kind", "at_m", "width_m", "size_m", "lateral_m", "gap_m", "rgb"}
 SUN_KEYS = {"elevation_deg", "azimuth_deg"}
 ID_PATTERN = re.compile(r"^[A-Za-z0-9_.-]+$")
 SPEED_RANGE_MPS = (1.0, 8.0)  # the vehicle's top speed on flat ground is 8 m/s
@@ -70,6 +70,7 @@ class Case:
         place.update({"width_m": p.width_m} if p.width_m is not None else {})
         place.update({"size_m": p.size_m} if p.size_m is not None else {})
         place.update({"gap_m": p.gap_m} if p.kind == "gap" else {})
+        place.update({"rgb": list(p.rgb)} if p.rgb is not None else {})
         out = {"id": self.id, "expect": self.expect, "scenario": self.scenario, "seed": self.seed,
                "speed_mps": self.speed_mps, "place": place, "window_after_m": self.window_after_m}  # fmt: skip
         if self.sun_elevation_deg is not None or self.sun_azimuth_deg is not None:

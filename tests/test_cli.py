@@ -234,9 +234,9 @@ def test_a_scenario_scaled_to_another_length_keeps_its_content_per_metre():
 def test_frame_cost_by_world_times_every_world_and_seed():
     from offroad_sim.eval.bench import frame_cost_by_world, scaled_to_length
 
-    worlds = {"easy": "trail_easy", "long_60m": scaled_to_length("trail_long", 60.0)}
-    costs = frame_cost_by_world(worlds, seeds=(0, 1), px=32, points=2, repeats=1)
-    assert set(costs) == {"easy", "long_60m"}
+    worlds = {"easy": "trail_easy", "long_60m": scaled_to_length("trail_long", 60.0), "bare": "trail_easy"}
+    costs = frame_cost_by_world(worlds, seeds=(0, 1), px=32, points=2, repeats=1, without_props=("bare",))
+    assert set(costs) == {"easy", "long_60m", "bare"}
     for c in costs.values():
         assert len(c["per_seed_ms"]) == 2 and all(0.0 < t < 10_000 for t in c["per_seed_ms"])
         assert c["frame_ms_median"] > 0.0 and len(c["ngeom"]) == 2

@@ -22,6 +22,7 @@ import torch
 from tqdm import tqdm
 
 from offroad_sim.io import write_json
+from offroad_sim.sim.mjcf import GROUP_HIDDEN
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import Pose2, generate_world, load_scenario
 from offroad_sim.world.scenario import Scenario
@@ -175,11 +176,18 @@ def scaled_to_length(scenario: str, length_m: float) -> Scenario:
 
 
 def frame_cost_by_world(
-    worlds: dict[str, Any], seeds=(0, 1, 2), px: int = 128, points: int = 12, repeats: int = 5
+    worlds: dict[str, Any],
+    seeds=(0, 1, 2),
+    px: int = 128,
+    points: int = 12,
+    repeats: int = 5,
+    without_props: tuple[str, ...] = (),
 ) -> dict:
     """Median ms of a full frame (RGB, depth, labels) of each world, ``points`` places spread along
     its trail, for every scenario in ``worlds`` (label -> scenario) and seed. The frames are timed
     round-robin over all worlds, one frame at a time, so that machine noise hits every world alike.
+    Worlds whose label is in ``without_props`` are drawn with every prop hidden (terrain alone: a
+    bound on what any cheaper way of drawing the props could save).
 
     Returns ``{label: {"frame_ms_median", "per_seed_ms", "ngeom"}}``."""
     sims, places, times = {}, {}, {}
@@ -188,6 +196,8 @@ def frame_cost_by_world(
             for seed in seeds:
                 world = generate_world(scenario, seed)
                 sim = Simulation(world, camera_spec_for(world, px, px))
+                if label in without_props:
+                    sim.built.base_group[sim.built.geom_prop >= 0] = GROUP_HIDDEN
                 sims[label, seed] = sim
                 places[label, seed] = [
                     Pose2(*world.trail.point_at(float(s)))
@@ -219,18 +229,28 @@ def frame_cost_by_world(
 
 
 def long_world_costs(seeds=(0, 1, 2), repeats: int = 5) -> dict:
-    """trail_long against trail_easy (issue 12's target) and against trail_long's own content on a
-    150 m trail (what world size alone costs), timed together; ratios per seed and of the medians."""
+    """trail_long against trail_easy (issue 12's target), against trail_long's own content on a
+    150 m trail (what world size alone costs), and both drawn without props (what the terrain in
+    view costs), timed together; ratios per seed and of the medians."""
     worlds = {
         "trail_easy": "trail_easy",
         "trail_long": "trail_long",
         "trail_long_150m": scaled_to_length("trail_long", 150.0),
+        "trail_easy_no_props": "trail_easy",
+        "trail_long_no_props": "trail_long",
     }
-    costs = frame_cost_by_world(worlds, seeds=seeds, repeats=repeats)
-    for ref in ("trail_easy", "trail_long_150m"):
-        costs[f"ratio_vs_{ref}"] = costs["trail_long"]["frame_ms_median"] / costs[ref]["frame_ms_median"]
-        costs[f"ratio_vs_{ref}_per_seed"] = [
-            a / b for a, b in zip(costs["trail_long"]["per_seed_ms"], costs[ref]["per_seed_ms"], strict=True)
+    costs = frame_cost_by_world(
+        worlds, seeds=seeds, repeats=repeats, without_props=("trail_easy_no_props", "trail_long_no_props")
+    )
+    for long, ref in (
+        ("trail_long", "trail_easy"),
+        ("trail_long", "trail_long_150m"),
+        ("trail_long_no_props", "trail_easy_no_props"),
+    ):
+        name = "ratio_no_props" if long == "trail_long_no_props" else f"ratio_vs_{ref}"
+        costs[name] = costs[long]["frame_ms_median"] / costs[ref]["frame_ms_median"]
+        costs[f"{name}_per_seed"] = [
+            a / b for a, b in zip(costs[long]["per_seed_ms"], costs[ref]["per_seed_ms"], strict=True)
         ]
     costs["seeds"] = list(seeds)
     return costs

@@ -33,6 +33,6 @@ __all__ = [
     "heading_error_deg",
     "main_trail_region",
     "near_field_hazard",
-    "raised_pixels",
     "project_path",
+    "raised_pixels",
 ]

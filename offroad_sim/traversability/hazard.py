@@ -139,14 +139,25 @@ def raised_pixels(
     raised = np.zeros(labels.shape, dtype=bool)
     if config.obstacle_min_rise_m <= 0.0:
         return raised
-    x, y, z = points[..., 0], points[..., 1], points[..., 2]
     candidate = TRAIL_LUT[labels] & valid
-    for k in range(1, min(config.obstacle_max_rows, labels.shape[0] - 1) + 1):
-        rise = z[:-k] - z[k:]
-        run = np.hypot(x[:-k] - x[k:], y[:-k] - y[k:])
-        with np.errstate(invalid="ignore"):
-            face = (rise >= config.obstacle_min_rise_m) & (rise > config.obstacle_min_slope * run)
-        raised[:-k] |= face & candidate[:-k] & valid[k:]
+    rows = np.flatnonzero(candidate.any(axis=1))
+    if len(rows) == 0:
+        return raised
+    # Only the rows with candidates, and the rows below them where their feet can be.
+    h, k_max = labels.shape[0], min(config.obstacle_max_rows, labels.shape[0] - 1)
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    x, y, z = (np.ascontiguousarray(points[r0 : min(h, r1 + k_max), :, i]) for i in range(3))
+    foot_ok, cand, out = valid[r0 : min(h, r1 + k_max)], candidate[r0:r1], raised[r0:r1]
+    slope2 = config.obstacle_min_slope**2
+    for k in range(1, k_max + 1):
+        n = min(r1 - r0, len(z) - k)
+        if n <= 0:
+            break
+        rise = z[:n] - z[k : k + n]
+        dx, dy = x[:n] - x[k : k + n], y[:n] - y[k : k + n]
+        with np.errstate(invalid="ignore"):  # rise >= min_rise > 0, so squaring keeps the order
+            face = (rise >= config.obstacle_min_rise_m) & (rise * rise > slope2 * (dx * dx + dy * dy))
+        out[:n] |= face & cand[:n] & foot_ok[k : k + n]
     return raised
 
 

@@ -242,12 +242,11 @@ def long_world_costs(seeds=(0, 1, 2), repeats: int = 5) -> dict:
     costs = frame_cost_by_world(
         worlds, seeds=seeds, repeats=repeats, without_props=("trail_easy_no_props", "trail_long_no_props")
     )
-    for long, ref in (
-        ("trail_long", "trail_easy"),
-        ("trail_long", "trail_long_150m"),
-        ("trail_long_no_props", "trail_easy_no_props"),
+    for name, long, ref in (
+        ("ratio_vs_trail_easy", "trail_long", "trail_easy"),
+        ("ratio_vs_trail_long_150m", "trail_long", "trail_long_150m"),
+        ("ratio_no_props", "trail_long_no_props", "trail_easy_no_props"),
     ):
-        name = "ratio_no_props" if long == "trail_long_no_props" else f"ratio_vs_{ref}"
         costs[name] = costs[long]["frame_ms_median"] / costs[ref]["frame_ms_median"]
         costs[f"{name}_per_seed"] = [
             a / b for a, b in zip(costs[long]["per_seed_ms"], costs[ref]["per_seed_ms"], strict=True)

@@ -268,8 +268,7 @@ def _solid_props(world: World, placement: Placement) -> list[Prop]:
     rgb_rng = np.random.default_rng(np.random.SeedSequence([world.seed, 11]))
 
     def colour(base: tuple[float, float, float]) -> tuple[float, float, float, float]:
-        tinted = gen._rgba(rgb_rng, base, 0.15)
-        return tinted if placement.rgb is None else (*placement.rgb, 1.0)
+        return gen._rgba(rgb_rng, base, 0.15) if placement.rgb is None else (*placement.rgb, 1.0)
 
     if placement.kind == "log":
         cx, cy, yaw, _, _ = _frame(world, placement)

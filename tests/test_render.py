@@ -1,7 +1,9 @@
-"""The fast renderer keeps labels exact: culling, levels of detail, the props-only label pass, the sky."""
+"""The fast renderer keeps labels exact: culling, levels of detail (terrain and props), the
+props-only label pass, the sky."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 
@@ -9,7 +11,9 @@ import numpy as np
 import pytest
 
 from offroad_sim.classes import SKY
-from offroad_sim.sim.gl import mujoco
+from offroad_sim.sim.gl import mujoco, shared_context
+from offroad_sim.sim.mjcf import BUILTIN_SLICES, BUILTIN_STACKS, surface_error, unit_cylinder, unit_sphere
+from offroad_sim.sim.render import LOD_MAX_ERROR_PX, SAME_DEPTH
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import Pose2, generate_world
 
@@ -113,11 +117,116 @@ def test_sleeping_static_world_leaves_physics_bit_identical(world):
 def test_trail_long_is_a_kilometre_with_exact_labels():
     world = generate_world("trail_long", 0)
     assert world.trail.length_m >= 1000.0
-    frames = _frames(world, 48, positions=(30.0, 480.0, 950.0))
+    positions = (30.0, 480.0, 950.0)
+    frames = _frames(world, 48, positions=positions)
     for with_rgb, labels_only in frames:
         np.testing.assert_array_equal(with_rgb.labels, labels_only.labels)
         # The ground just ahead of the bumper, on the camera's centre line, is the trail.
         assert with_rgb.labels[-3, 24] in (1, 2, 3)
+    # Culling tests only the geoms of the grid cells within the frustum's reach: the frames are
+    # those of testing every geom of the kilometre.
+    sim = Simulation(world, camera_spec_for(world, 48, 48))
+    try:
+        renderer = sim.renderer
+        for grid in (renderer._cull_grid, renderer._shadow_grid):
+            n = len(grid._order)
+            assert len(grid.near(sim.data.cam_xpos[0], renderer._reach)) < n / 5  # it does cut
+            grid.near = lambda pos, reach, n=n: np.arange(n)
+        for s, (ref, _) in zip(positions, frames, strict=True):
+            sim.reset(Pose2(*world.trail.point_at(s)))
+            every = sim.render_front()
+            np.testing.assert_array_equal(every.rgb, ref.rgb)
+            np.testing.assert_array_equal(every.labels, ref.labels)
+    finally:
+        sim.close()
+
+
+@pytest.mark.parametrize("slices, stacks", [(BUILTIN_SLICES, BUILTIN_STACKS), (8, 4), (6, 4), (4, 2)])
+def test_unit_sphere_meshes_are_closed_outward_and_inscribed(slices, stacks):
+    vert, normal, face = unit_sphere(slices, stacks)
+    np.testing.assert_allclose(np.linalg.norm(vert, axis=1), 1.0)
+    np.testing.assert_allclose(normal, vert)
+    assert len(face) == 2 * slices * (stacks - 1)
+    edges = np.sort(np.concatenate([face[:, [0, 1]], face[:, [1, 2]], face[:, [2, 0]]]), axis=1)
+    _, count = np.unique(edges, axis=0, return_counts=True)
+    assert (count == 2).all()  # closed: every edge shared by two triangles
+    a, b, c = vert[face[:, 0]], vert[face[:, 1]], vert[face[:, 2]]
+    assert (np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) > 0).all()  # outward (CCW)
+    # The error bound lies between the chord sag of a slice and the nearest face's.
+    err = surface_error(vert, face)
+    assert 1 - math.cos(math.pi / slices) <= err < 1 - math.cos(math.pi / slices) * math.cos(math.pi / stacks)
+
+
+def test_finest_cylinder_mesh_draws_the_built_in_surface():
+    # Trunks are drawn as a mesh of the built-in cylinder's side and caps in 40 triangles instead
+    # of 220: the same depth at every pixel.
+    assert surface_error(*unit_cylinder(BUILTIN_SLICES)[::2]) == pytest.approx(
+        1 - math.cos(math.pi / BUILTIN_SLICES)
+    )
+    spec = mujoco.MjSpec()
+    spec.visual.quality.numslices, spec.visual.quality.numstacks = BUILTIN_SLICES, BUILTIN_STACKS
+    spec.visual.global_.offwidth = spec.visual.global_.offheight = 96
+    vert, normal, face = unit_cylinder(BUILTIN_SLICES)
+    mesh = spec.add_mesh(name="trunk")
+    mesh.uservert, mesh.usernormal, mesh.userface = vert.ravel(), normal.ravel(), face.ravel()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.2, 1.0, 0.0], euler=[0.3, 0.0, 0.4])
+    spec.worldbody.add_camera(name="c", pos=[0.0, -3.0, 1.0], xyaxes=[1, 0, 0, 0, 0.3, 1], fovy=60)
+    model = spec.compile()
+    shared_context().make_current()
+    con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+    try:
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        scn, cam = mujoco.MjvScene(model, 10), mujoco.MjvCamera()
+        cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, 0
+        viewport = mujoco.MjrRect(0, 0, 96, 96)
+        images = []
+        for as_mesh in (False, True):
+            mujoco.mjv_updateScene(
+                model, data, mujoco.MjvOption(), None, cam, mujoco.mjtCatBit.mjCAT_ALL, scn
+            )
+            if as_mesh:
+                g = scn.geoms[0]
+                g.type, g.dataid = mujoco.mjtGeom.mjGEOM_MESH, 2 * model.mesh("trunk").id
+                g.mat[:] = g.mat * np.array([0.2, 0.2, 1.0])
+            mujoco.mjr_render(viewport, scn, con)
+            rgb, depth = np.zeros((96, 96, 3), np.uint8), np.zeros((96, 96), np.float32)
+            mujoco.mjr_readPixels(rgb, depth, viewport, con)
+            images.append((rgb.astype(int), depth))
+    finally:
+        con.free()
+    (rgb0, z0), (rgb1, z1) = images
+    assert (z0 < 1).sum() > 500  # the trunk fills a good part of the frame
+    np.testing.assert_array_equal(z0 < 1, z1 < 1)  # the same silhouette
+    assert np.abs(z0 - z1).max() <= SAME_DEPTH  # the same surface (rounding of other triangles)
+    assert np.abs(rgb0 - rgb1).max() <= 2  # lighting interpolated over fewer vertices
+
+
+def test_prop_levels_of_detail_stay_under_half_a_pixel(world):
+    sim = Simulation(world, camera_spec_for(world, 96, 96))
+    try:
+        renderer, lod = sim.renderer, sim.renderer._prop_lod
+        coarse = meshes = 0
+        for s in POSITIONS_M:
+            sim.reset(Pose2(*world.trail.point_at(s)))
+            sim.render_front()  # the scene keeps the label pass's props, as drawn
+            cam = sim.data.cam_xpos[sim.built.front_camera]
+            for g in renderer._scene.geoms[: renderer._scene.ngeom]:
+                if g.type != mujoco.mjtGeom.mjGEOM_MESH:
+                    continue
+                meshes += 1
+                row = lod.row[g.objid]
+                level = list(lod.dataid[row]).index(g.dataid)
+                shape = int(sim.model.geom_type[g.objid])
+                assert shape in (int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
+                if shape == int(mujoco.mjtGeom.mjGEOM_ELLIPSOID) or level:  # coarser than built-in
+                    coarse += 1
+                    dist = np.linalg.norm(lod.centre[row] - cam) - lod.radius[row]
+                    assert lod.error_m[row, level] * renderer._camera.focal_px <= LOD_MAX_ERROR_PX * dist
+        assert meshes >= 15 and coarse >= 10  # the far props do get coarser
+    finally:
+        sim.close()
 
 
 def test_no_exception_at_exit_without_close():

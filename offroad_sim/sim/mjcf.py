@@ -5,7 +5,9 @@ out the tiles a camera cannot see; each tile carries its crop of the ground text
 has coarser heightfields for drawing only (levels of detail: every 2nd, 4th, ... vertex of the same
 heights; assets without geoms, so physics never sees them), with the largest vertical error of each
 against the full heights, so the renderer can draw far terrain with fewer triangles when the error is
-below a pixel.
+below a pixel. The props' ellipsoids and cylinders get drawing-only meshes the same way: unit spheres
+and cylinders of fewer facets than MuJoCo's built-in shapes, with the largest distance of each from the
+true surface, so the renderer can draw a small or far prop with fewer triangles.
 """
 
 from __future__ import annotations
@@ -41,6 +43,13 @@ UNSEEN_TILE_MARGIN_M = 20.0
 MAX_TEXTURED_TILES = 990
 DISTANT_MATERIAL = "distant_ground"
 LOD_LEVELS = 5  # level k keeps every 2**k-th vertex of a tile (level 0: the physics tile itself)
+BUILTIN_SLICES, BUILTIN_STACKS = 10, 6  # MuJoCo's tessellation of its built-in ellipsoids and cylinders
+# Drawing-only prop meshes, finest first: (slices, stacks) of unit spheres for ellipsoids, slices of
+# unit cylinders. A sphere level of (0, 0) is MuJoCo's built-in sphere (left as it is); the finest
+# cylinder has the built-in's slices, so the same surface, in 40 triangles instead of 220.
+SPHERE_LODS = ((0, 0), (8, 4), (6, 4), (4, 2))
+CYLINDER_LODS = (BUILTIN_SLICES, 6, 4)
+PROP_LOD_KINDS = ("ellipsoid", "cylinder")  # row of BuiltModel.prop_lod_mesh per kind
 
 _SHAPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
@@ -67,6 +76,14 @@ class BuiltModel:
         tile_lod_error_m: (ntiles, levels) largest vertical error of each level against the
             tile's full heights [m] (inf where the level does not exist).
         tile_box: (ntiles, 6) axis-aligned bounds of each tile: x0, y0, z0, x1, y1, z1 [m].
+        prop_lod_kind: (ngeom,) row of ``prop_lod_mesh`` for prop geoms with drawing-only meshes
+            (index into PROP_LOD_KINDS), -1 for the others.
+        prop_lod_mesh: (kinds, levels) mesh ids of those meshes, finest first; -1: draw the geom
+            as MuJoCo does (the built-in shape), -2: no such level.
+        prop_lod_error: (kinds, levels) largest distance of each mesh from the true unit surface
+            (inf where there is no level; the built-in sphere's own error at level 0).
+        prop_lod_scale: (ngeom, 3) the unit mesh's scale for each such geom [m] (ellipsoid semi-axes;
+            cylinder radius, radius, half-length).
         tree_geoms: ids of tall props (tree parts) whose shadows reach far.
         obstacle_geoms: ids of collidable prop geoms.
         vehicle_geoms: ids of the ego vehicle's geoms.
@@ -84,6 +101,10 @@ class BuiltModel:
     tile_lod: np.ndarray
     tile_lod_error_m: np.ndarray
     tile_box: np.ndarray
+    prop_lod_kind: np.ndarray
+    prop_lod_mesh: np.ndarray
+    prop_lod_error: np.ndarray
+    prop_lod_scale: np.ndarray
     tree_geoms: np.ndarray
     obstacle_geoms: np.ndarray
     vehicle_geoms: np.ndarray
@@ -135,8 +156,8 @@ def build_model(
     vis.global_.offheight = max(camera.height, offscreen[1])
     vis.quality.shadowsize = SHADOW_MAP_PX if realtime else 0
     vis.quality.offsamples = 0
-    vis.quality.numslices = 10  # ellipsoid/cylinder tessellation: ~40 % fewer triangles than 16/10,
-    vis.quality.numstacks = 6  # indistinguishable at camera resolution
+    vis.quality.numslices = BUILTIN_SLICES
+    vis.quality.numstacks = BUILTIN_STACKS
     spec.stat.extent = EXTENT_M
     vis.map.znear = 0.05 / EXTENT_M
     vis.map.zfar = sc.camera.far_m / EXTENT_M
@@ -226,6 +247,7 @@ def build_model(
                         userdata=[0.0] * (m + 1) ** 2,
                     )
 
+    lod_mesh_names = _add_prop_meshes(spec)
     prop_geom_names: list[tuple[str, int, int, bool, bool]] = []
     for i, prop in enumerate(world.props):
         for j, part in enumerate(prop.parts):
@@ -292,6 +314,9 @@ def build_model(
         if collidable:
             obstacles.append(gid)
     vehicle = np.flatnonzero(geom_class == VEHICLE_GEOM)
+    lod_kind, lod_mesh, lod_error, lod_scale = _prop_lods(
+        model, np.array(props, dtype=np.int64), lod_mesh_names
+    )
     return BuiltModel(
         model=model,
         geom_class=geom_class,
@@ -303,6 +328,10 @@ def build_model(
         tile_lod=tile_lod,
         tile_lod_error_m=tile_lod_error,
         tile_box=tile_box,
+        prop_lod_kind=lod_kind,
+        prop_lod_mesh=lod_mesh,
+        prop_lod_error=lod_error,
+        prop_lod_scale=lod_scale,
         tree_geoms=np.array(trees, dtype=np.int64),
         obstacle_geoms=np.array(obstacles, dtype=np.int64),
         vehicle_geoms=vehicle,
@@ -310,6 +339,124 @@ def build_model(
         front_camera=model.camera("front").id,
         chase_camera=model.camera("chase").id,
     )
+
+
+def _add_prop_meshes(spec: mujoco.MjSpec) -> list[list[str | None]]:
+    """Adds the drawing-only unit meshes (no geom uses them, so physics never sees them); returns
+    their names per kind and level (None: MuJoCo's built-in shape)."""
+    names: list[list[str | None]] = []
+    for kind, levels in zip(PROP_LOD_KINDS, (SPHERE_LODS, CYLINDER_LODS), strict=True):
+        row: list[str | None] = []
+        for level in levels:
+            if level == (0, 0):
+                row.append(None)
+                continue
+            vert, normal, face = unit_sphere(*level) if kind == "ellipsoid" else unit_cylinder(level)
+            name = f"lod_{kind}_{level}" if kind == "cylinder" else f"lod_{kind}_{level[0]}x{level[1]}"
+            mesh = spec.add_mesh(name=name)
+            mesh.uservert = vert.ravel().tolist()
+            mesh.usernormal = normal.ravel().tolist()
+            mesh.userface = face.ravel().tolist()
+            row.append(name)
+        names.append(row)
+    return names
+
+
+def _prop_lods(
+    model: mujoco.MjModel, props: np.ndarray, names: list[list[str | None]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """BuiltModel's prop_lod_* arrays (see there) from the compiled model."""
+    width = max(len(row) for row in names)
+    mesh = np.full((len(names), width), -2, dtype=np.int64)
+    error = np.full((len(names), width), np.inf)
+    for k, row in enumerate(names):
+        for level, name in enumerate(row):
+            if name is None:  # the built-in sphere: its error, for the level test's baseline
+                mesh[k, level] = -1
+                error[k, level] = surface_error(*unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS)[::2])
+                continue
+            mid = model.mesh(name).id
+            # MuJoCo keeps these centred, symmetric meshes in their own frame (checked, as the
+            # renderer places them with the geom's frame alone).
+            if (
+                np.abs(model.mesh_pos[mid]).max() > 1e-6
+                or np.abs(model.mesh_quat[mid] - [1, 0, 0, 0]).max() > 1e-6
+            ):
+                raise RuntimeError(
+                    f"mesh {name}: MuJoCo moved its frame; the prop levels of detail assume it did not"
+                )
+            adr, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+            fadr, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+            mesh[k, level] = mid
+            error[k, level] = surface_error(model.mesh_vert[adr : adr + n], model.mesh_face[fadr : fadr + nf])
+    if (np.diff(error, axis=1) <= 0).any():  # the renderer picks a level by counting those that pass
+        raise RuntimeError(f"prop levels of detail must grow coarser, errors {error.tolist()}")
+    kind = np.full(model.ngeom, -1, dtype=np.int64)
+    scale = np.zeros((model.ngeom, 3))
+    types = model.geom_type[props]
+    for k, geom_type in enumerate((mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_CYLINDER)):
+        ids = props[types == geom_type]
+        kind[ids] = k
+        size = model.geom_size[ids]
+        scale[ids] = size if k == 0 else np.stack([size[:, 0], size[:, 0], size[:, 1]], axis=1)
+    return kind, mesh, error, scale
+
+
+def unit_sphere(slices: int, stacks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and counter-clockwise (outward) triangles of a sphere of radius 1
+    with ``slices`` meridians and ``stacks`` bands from pole to pole, laid out as MuJoCo's own."""
+    rings = [
+        (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+        for i in range(1, stacks)
+        for el in [-math.pi / 2 + math.pi * i / stacks]
+        for az in (2 * math.pi * j / slices for j in range(slices))
+    ]
+    vert = np.array([(0.0, 0.0, -1.0), *rings, (0.0, 0.0, 1.0)])
+    top = len(vert) - 1
+    face = []
+    for j in range(slices):
+        a, b = 1 + j, 1 + (j + 1) % slices
+        face.append((0, b, a))  # south cap
+        c, d = top - slices + j, top - slices + (j + 1) % slices
+        face.append((c, d, top))  # north cap
+    for i in range(stacks - 2):
+        lo, hi = 1 + i * slices, 1 + (i + 1) * slices
+        for j in range(slices):
+            a, b = lo + j, lo + (j + 1) % slices
+            c, d = hi + j, hi + (j + 1) % slices
+            face += [(a, b, d), (a, d, c)]
+    return vert, vert.copy(), np.array(face, dtype=np.int64)
+
+
+def unit_cylinder(slices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and outward triangles of a cylinder of radius 1 from z = -1 to +1:
+    ``slices`` side quads and two capping fans, with their own vertices (sharp edges)."""
+    az = 2 * math.pi * np.arange(slices) / slices
+    ring = np.stack([np.cos(az), np.sin(az), np.zeros(slices)], axis=1)
+    lo, hi = ring + [0.0, 0.0, -1.0], ring + [0.0, 0.0, 1.0]
+    vert = np.concatenate([lo, hi, lo, hi, [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]])
+    up = np.tile([0.0, 0.0, 1.0], (slices, 1))
+    normal = np.concatenate([ring, ring, -up, up, [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]])
+    s, centre_lo, centre_hi = slices, 4 * slices, 4 * slices + 1
+    face = []
+    for j in range(s):
+        k = (j + 1) % s
+        face += [(j, k, s + k), (j, s + k, s + j)]  # side
+        face.append((centre_lo, 2 * s + k, 2 * s + j))  # bottom, facing -z
+        face.append((centre_hi, 3 * s + j, 3 * s + k))  # top, facing +z
+    return vert, normal, np.array(face, dtype=np.int64)
+
+
+def surface_error(vert: np.ndarray, face: np.ndarray) -> float:
+    """Largest distance between a convex mesh inscribed in a unit sphere or cylinder (radial
+    surface; vertices on it) and that surface: one minus the nearest face plane's distance from
+    the axis, taken over the side faces (planar caps lie on the true caps)."""
+    a, b, c = vert[face[:, 0]], vert[face[:, 1]], vert[face[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    side = np.abs(n[:, 2]) < 1.0 - 1e-9  # not a flat cap (a sphere has none)
+    dist = np.abs(np.einsum("ij,ij->i", n, a))[side]
+    return float(1.0 - dist.min())
 
 
 def _tiles_seen_from_trail(world: World, nx: int, ny: int, tile_m: float) -> np.ndarray:

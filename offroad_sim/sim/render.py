@@ -10,7 +10,10 @@ RGB (``rgb=False``), one segmentation pass of terrain and props gives labels and
 Under software GL the cost is the terrain's triangles, so only what the camera can see is drawn:
 geoms outside its frustum (widened for the shadows of trees) are left out, and each terrain tile is
 drawn at the coarsest level of detail whose vertical error projects to at most ``LOD_MAX_ERROR_PX``
-pixels. Labels stay exact for the image drawn: they are read where the drawn surface is.
+pixels; so is every ellipsoid prop (unit-sphere meshes of fewer facets scaled to it), and cylinders
+(tree trunks) are drawn as meshes of the built-in shape's surface in a fifth of its triangles. Labels
+stay exact for the image drawn: every pass draws the same levels and labels are read where the drawn
+surface is.
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ MIN_PIXEL_RADIUS = 0.5  # geoms whose bounding sphere projects smaller than this
 LOD_MAX_ERROR_PX = 0.5  # a tile's level of detail may move its surface by at most this on screen [px]
 SKY_BINS = 512  # resolution of the skybox colour table over the ray's world z in [-1, 1]
 SAME_DEPTH = 4.0 / (1 << 24)  # z-buffer values this close belong to the same surface (24-bit depth)
+_MESH_TYPE, _NO_GEOM = int(mujoco.mjtGeom.mjGEOM_MESH), int(mujoco.mjtGeom.mjGEOM_NONE)  # plain ints: fast
+_GEOM_OBJ = int(mujoco.mjtObj.mjOBJ_GEOM)
 _FRONT_GROUPS = (GROUP_TERRAIN, GROUP_PROPS)  # not the ego vehicle
-_PROP_GROUPS = (GROUP_PROPS,)
 _CHASE_GROUPS = (GROUP_TERRAIN, GROUP_PROPS, GROUP_VEHICLE)
 
 
@@ -74,14 +78,9 @@ class FrameRenderer:
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 64)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = 1
-        self._opt_front, self._opt_props, self._opt_chase = (
-            mujoco.MjvOption(),
-            mujoco.MjvOption(),
-            mujoco.MjvOption(),
-        )
+        self._opt_front, self._opt_chase = mujoco.MjvOption(), mujoco.MjvOption()
         for opt, groups in (
             (self._opt_front, _FRONT_GROUPS),
-            (self._opt_props, _PROP_GROUPS),
             (self._opt_chase, _CHASE_GROUPS),
         ):
             opt.geomgroup[:] = [int(g in groups) for g in range(len(opt.geomgroup))]
@@ -108,7 +107,13 @@ class FrameRenderer:
         self._shadow_centres, self._shadow_radii, self._shadow_index = _shadow_discs(built, world)
         self._tan_h = math.tan(math.radians(camera.fovx_deg) / 2)
         self._tan_v = math.tan(math.radians(camera.fovy_deg) / 2)
+        # Every point of the view frustum lies within this of the camera [m]: only geoms within it
+        # (plus their radius) can be seen, so culling tests those of the grid cells around it.
+        self._reach = self._far * math.sqrt(1 + self._tan_h**2 + self._tan_v**2)
+        self._cull_grid = _Grid(self._cull_centres, self._cull_radii)
+        self._shadow_grid = _Grid(self._shadow_centres, self._shadow_radii)
         self._sky_table: np.ndarray | None = None  # made on the first frame (see _make_sky_table)
+        self._prop_lod = _PropLods.of(built)
 
     def close(self) -> None:
         """Frees this renderer's MuJoCo render context (also done when garbage-collected); the
@@ -145,35 +150,44 @@ class FrameRenderer:
             & (np.abs(p[:, 1]) - self._tan_v * fwd < radii * kv)
         )
 
-    def _tile_levels(self, pos: np.ndarray, focal_px: float) -> np.ndarray:
-        """(ntiles,) level of detail per tile: the coarsest whose error projects to at most
-        ``LOD_MAX_ERROR_PX`` from ``pos`` (distance to the tile's bounding box)."""
-        box = self._built.tile_box
+    def _tile_levels(self, pos: np.ndarray, focal_px: float, tiles: np.ndarray) -> np.ndarray:
+        """Level of detail of each of ``tiles`` (tile indices): the coarsest whose error projects
+        to at most ``LOD_MAX_ERROR_PX`` from ``pos`` (distance to the tile's bounding box)."""
+        box = self._built.tile_box[tiles]
         gap = np.maximum(np.maximum(box[:, :3] - pos, pos - box[:, 3:]), 0.0)
         dist = np.maximum(np.linalg.norm(gap, axis=1), 1e-3)
-        ok = self._built.tile_lod_error_m * focal_px <= LOD_MAX_ERROR_PX * dist[:, None]
+        ok = self._built.tile_lod_error_m[tiles] * focal_px <= LOD_MAX_ERROR_PX * dist[:, None]
         return np.where(ok, np.arange(ok.shape[1]), 0).max(axis=1)
 
     def _set_groups(self, pos: np.ndarray, rot: np.ndarray) -> None:
-        """Hides the geoms outside the frustum (when culling is on) in ``model.geom_group``."""
+        """Hides the geoms outside the frustum (when culling is on) in ``model.geom_group``. Only
+        the geoms of the grid cells within the frustum's reach are tested, so the cost does not
+        grow with the world."""
         built = self._built
         groups = built.base_group.copy()
         if self._cull:
-            keep = self._visible(self._cull_centres, self._cull_radii, pos, rot)
+            near = self._cull_grid.near(pos, self._reach)
+            seen = near[self._visible(self._cull_centres[near], self._cull_radii[near], pos, rot)]
             if len(self._shadow_index):
-                keep[self._shadow_index] |= self._visible(self._shadow_centres, self._shadow_radii, pos, rot)
-            groups[built.cullable[~keep]] = GROUP_HIDDEN
+                near = self._shadow_grid.near(pos, self._reach)
+                shade = self._visible(self._shadow_centres[near], self._shadow_radii[near], pos, rot)
+                seen = np.concatenate([seen, self._shadow_index[near[shade]]])
+            groups[built.cullable] = GROUP_HIDDEN
+            groups[built.cullable[seen]] = built.base_group[built.cullable[seen]]
         self._model.geom_group[:] = groups
 
     def _apply_lod(self, pos: np.ndarray, focal_px: float) -> None:
-        """Points each terrain tile in the scene at its level-of-detail heightfield (when on)."""
+        """Points each terrain tile in the scene at its level-of-detail heightfield and draws each
+        prop at its level (when on)."""
         if not self._lod:
             return
-        levels = self._tile_levels(pos, focal_px)
+        self._apply_prop_lod(pos, focal_px)
         built, scn = self._built, self._scene
         # The scene holds the drawn tiles first, in geom-id order (they are the world body's first
         # geoms): index them directly, and check that assumption at the ends of the run.
         drawn = np.flatnonzero(self._model.geom_group[built.tile_geoms] != GROUP_HIDDEN)
+        levels = np.zeros(len(built.tile_geoms), dtype=np.int64)
+        levels[drawn] = self._tile_levels(pos, focal_px, drawn)
         n = len(drawn)
         ordered = n <= scn.ngeom and (
             n == 0
@@ -192,6 +206,40 @@ class FrameRenderer:
             tile = built.tile_of_geom[g.objid] if g.objtype == mujoco.mjtObj.mjOBJ_GEOM else -1
             if tile >= 0 and levels[tile]:
                 g.dataid = built.tile_lod[tile, levels[tile]]
+
+    def _apply_prop_lod(self, pos: np.ndarray, focal_px: float) -> None:
+        """Draws each ellipsoid and cylinder prop in the scene as the coarsest drawing-only unit
+        mesh whose distance from the true surface projects to at most ``LOD_MAX_ERROR_PX`` from
+        ``pos`` (from the nearest point of its bounding sphere), scaled to the geom in its frame.
+        Ellipsoids keep MuJoCo's built-in sphere when no mesh qualifies; cylinders are always
+        meshes (their finest is the built-in surface)."""
+        lod, scn = self._prop_lod, self._scene
+        geoms = scn.geoms[: scn.ngeom]
+        objid = np.fromiter((g.objid for g in geoms), np.int64, len(geoms))
+        row = lod.row[objid]
+        at = np.flatnonzero(row >= 0)
+        row = row[at]
+        dist = np.linalg.norm(lod.centre[row] - pos, axis=1) - lod.radius[row]
+        level = (lod.error_m[row] * (focal_px / LOD_MAX_ERROR_PX) <= dist[:, None]).sum(axis=1) - 1
+        dataid = lod.dataid[row, np.maximum(level, 0)]
+        swap = dataid >= 0
+        for i, d, r in zip(at[swap].tolist(), dataid[swap].tolist(), row[swap].tolist(), strict=True):
+            g = geoms[i]
+            if g.objtype == _GEOM_OBJ:  # (the objid of a decor element is not a geom id)
+                g.type = _MESH_TYPE
+                g.dataid = d
+                g.mat[:] = lod.mat[r]
+
+    def _drop_terrain(self) -> None:
+        """Turns the scene's terrain tiles into geoms that draw nothing, leaving the props (as a
+        scene of the props group alone would give them, with this frame's levels of detail) for
+        the label pass, without building that scene again."""
+        scn, built = self._scene, self._built
+        geoms = scn.geoms[: scn.ngeom]
+        objid = np.fromiter((g.objid for g in geoms), np.int64, len(geoms))
+        for i in np.flatnonzero(built.tile_of_geom[objid] >= 0).tolist():
+            if geoms[i].objtype == _GEOM_OBJ:
+                geoms[i].type = _NO_GEOM
 
     def _update_scene(self, data: mujoco.MjData, opt: mujoco.MjvOption) -> mujoco.MjvScene:
         mujoco.mjv_updateScene(
@@ -278,12 +326,14 @@ class FrameRenderer:
             scn.flags[f] = v
         seg = np.flipud(self._seg).astype(np.int32)
         segid = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)  # scene geom index + 1; 0 = nothing
-        lut = np.full(scn.ngeom + 1, SKY, dtype=np.uint8)
-        for i in range(scn.ngeom):
-            g = scn.geoms[i]
-            if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.segid >= 0:
-                lut[g.segid + 1] = self._class_lut[g.objid]
-        return lut[np.minimum(segid, scn.ngeom)]
+        n = scn.ngeom
+        ids = np.fromiter(
+            (k for g in scn.geoms[:n] for k in (g.objtype, g.objid, g.segid)), np.int64, 3 * n
+        ).reshape(n, 3)
+        geom = (ids[:, 0] == _GEOM_OBJ) & (ids[:, 2] >= 0)
+        lut = np.full(n + 1, SKY, dtype=np.uint8)
+        lut[ids[geom, 2] + 1] = self._class_lut[ids[geom, 1]]
+        return lut[np.minimum(segid, n)]
 
     def render_front(
         self, data: mujoco.MjData, *, rgb: bool = True, depth: bool = True, labels: bool = True
@@ -308,7 +358,7 @@ class FrameRenderer:
             if rgb:
                 image = self._colour(viewport, self._zbuf, rot)
                 if labels:
-                    self._update_scene(data, self._opt_props)
+                    self._drop_terrain()  # the same scene, props alone
                     props = self._segment(viewport, self._zseg)
                     # A prop pixel shows that prop only where it is the nearest surface drawn.
                     nearest = np.flipud(self._zseg <= self._zbuf + SAME_DEPTH) & (props != SKY)
@@ -348,6 +398,85 @@ class FrameRenderer:
         out = np.zeros((height, width, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(out, None, viewport, self._con)
         return np.flipud(out).copy()
+
+
+class _Grid:
+    """Points (x, y) of spheres bucketed into square cells, to find those that may lie within a
+    distance of a position without testing all of them."""
+
+    CELL_M = 16.0
+
+    def __init__(self, centres: np.ndarray, radii: np.ndarray) -> None:
+        xy = centres[:, :2] if len(centres) else np.zeros((0, 2))
+        self._origin = xy.min(axis=0) if len(xy) else np.zeros(2)
+        cell = np.floor((xy - self._origin) / self.CELL_M).astype(np.int64)
+        self._shape = (cell.max(axis=0) + 1) if len(cell) else np.zeros(2, dtype=np.int64)
+        key = cell[:, 1] * self._shape[0] + cell[:, 0]  # row-major: a row of cells is contiguous
+        self._order = np.argsort(key, kind="stable")
+        self._start = np.searchsorted(key[self._order], np.arange(int(np.prod(self._shape)) + 1))
+        self._max_radius = float(radii.max()) if len(radii) else 0.0
+
+    def near(self, pos: np.ndarray, reach: float) -> np.ndarray:
+        """Sorted indices of every sphere that may come within ``reach`` of ``pos`` (a superset:
+        all spheres of the cells that the square of side 2 (reach + largest radius) touches)."""
+        nx, ny = (int(v) for v in self._shape)
+        if not nx:
+            return np.zeros(0, dtype=np.int64)
+        r = reach + self._max_radius
+        lo = np.floor((pos[:2] - r - self._origin) / self.CELL_M).astype(np.int64)
+        hi = np.floor((pos[:2] + r - self._origin) / self.CELL_M).astype(np.int64)
+        x0, x1 = max(int(lo[0]), 0), min(int(hi[0]), nx - 1)
+        y0, y1 = max(int(lo[1]), 0), min(int(hi[1]), ny - 1)
+        if x0 > x1 or y0 > y1:
+            return np.zeros(0, dtype=np.int64)
+        rows = [
+            self._order[self._start[y * nx + x0] : self._start[y * nx + x1 + 1]] for y in range(y0, y1 + 1)
+        ]
+        return np.concatenate(rows)
+
+
+@dataclass(frozen=True)
+class _PropLods:
+    """The static props with drawing-only meshes, one row each, for ``_apply_prop_lod``.
+
+    Attributes:
+        row: (ngeom,) each geom's row, -1 for geoms without such meshes.
+        centre: (n, 3) bounding-sphere centres [m]; radius: (n,) bounding radii [m].
+        error_m: (n, levels) largest distance of each level from the geom's true surface [m].
+        dataid: (n, levels) display list of each level (a mesh's is twice its id; 2 id + 1 is
+            its convex hull), -1: MuJoCo's built-in shape, -2: no such level.
+        mat: (n, 3, 3) rotation times the unit mesh's scale (columns: the scaled axes), as
+            ``mjvGeom.mat`` takes it.
+    """
+
+    row: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    error_m: np.ndarray
+    dataid: np.ndarray
+    mat: np.ndarray
+
+    @classmethod
+    def of(cls, built: BuiltModel) -> _PropLods:
+        model = built.model
+        ids = np.flatnonzero(built.prop_lod_kind >= 0)
+        kind = built.prop_lod_kind[ids]
+        scale = built.prop_lod_scale[ids]
+        extent = np.where(kind == 0, scale.max(axis=1), scale[:, 0])  # ellipsoid: any axis; cylinder: radial
+        rot = np.zeros((len(ids), 9))
+        for k, quat in enumerate(model.geom_quat[ids]):  # static world-body geoms: their own frame
+            mujoco.mju_quat2Mat(rot[k], quat)
+        row = np.full(model.ngeom, -1, dtype=np.int64)
+        row[ids] = np.arange(len(ids))
+        mesh = built.prop_lod_mesh[kind]
+        return cls(
+            row=row,
+            centre=model.geom_pos[ids].copy(),
+            radius=model.geom_rbound[ids].copy(),
+            error_m=built.prop_lod_error[kind] * extent[:, None],
+            dataid=np.where(mesh >= 0, 2 * mesh, mesh),
+            mat=(rot.reshape(-1, 3, 3) * scale[:, None, :]).astype(np.float32),
+        )
 
 
 def _shadow_discs(built: BuiltModel, world: World) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -417,8 +417,9 @@ class _Grid:
         self._max_radius = float(radii.max()) if len(radii) else 0.0
 
     def near(self, pos: np.ndarray, reach: float) -> np.ndarray:
-        """Sorted indices of every sphere that may come within ``reach`` of ``pos`` (a superset:
-        all spheres of the cells that the square of side 2 (reach + largest radius) touches)."""
+        """Indices (in cell order) of every sphere that may come within ``reach`` of ``pos`` (a
+        superset: all spheres of the cells that the square of side 2 (reach + largest radius)
+        around it touches)."""
         nx, ny = (int(v) for v in self._shape)
         if not nx:
             return np.zeros(0, dtype=np.int64)

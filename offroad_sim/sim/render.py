@@ -176,12 +176,23 @@ class FrameRenderer:
             groups[built.cullable[seen]] = built.base_group[built.cullable[seen]]
         self._model.geom_group[:] = groups
 
-    def _apply_lod(self, pos: np.ndarray, focal_px: float) -> None:
+    def _scene_ids(self) -> np.ndarray:
+        """(ngeom, 3) per geom in the scene: the model geom id (-1 for what is no model geom, such
+        as decor), and the segmentation id, read once a frame (each field read is a Python call).
+        Column 0 is the id clipped to a valid index, for lookups masked by column 1 >= 0."""
+        scn = self._scene
+        n = scn.ngeom
+        raw = np.fromiter((k for g in scn.geoms[:n] for k in (g.objtype, g.objid, g.segid)), np.int64, 3 * n)
+        raw = raw.reshape(n, 3)
+        geom = np.where(raw[:, 0] == _GEOM_OBJ, raw[:, 1], -1)
+        return np.stack([np.clip(geom, 0, self._model.ngeom - 1), geom, raw[:, 2]], axis=1)
+
+    def _apply_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
         """Points each terrain tile in the scene at its level-of-detail heightfield and draws each
-        prop at its level (when on)."""
+        prop at its level (when on); ``ids`` from ``_scene_ids``."""
         if not self._lod:
             return
-        self._apply_prop_lod(pos, focal_px)
+        self._apply_prop_lod(pos, focal_px, ids)
         built, scn = self._built, self._scene
         # The scene holds the drawn tiles first, in geom-id order (they are the world body's first
         # geoms): index them directly, and check that assumption at the ends of the run.
@@ -207,7 +218,7 @@ class FrameRenderer:
             if tile >= 0 and levels[tile]:
                 g.dataid = built.tile_lod[tile, levels[tile]]
 
-    def _apply_prop_lod(self, pos: np.ndarray, focal_px: float) -> None:
+    def _apply_prop_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
         """Draws each ellipsoid and cylinder prop in the scene as the coarsest drawing-only unit
         mesh whose distance from the true surface projects to at most ``LOD_MAX_ERROR_PX`` from
         ``pos`` (from the nearest point of its bounding sphere), scaled to the geom in its frame.
@@ -215,8 +226,7 @@ class FrameRenderer:
         meshes (their finest is the built-in surface)."""
         lod, scn = self._prop_lod, self._scene
         geoms = scn.geoms[: scn.ngeom]
-        objid = np.fromiter((g.objid for g in geoms), np.int64, len(geoms))
-        row = lod.row[objid]
+        row = np.where(ids[:, 1] >= 0, lod.row[ids[:, 0]], -1)
         at = np.flatnonzero(row >= 0)
         row = row[at]
         dist = np.linalg.norm(lod.centre[row] - pos, axis=1) - lod.radius[row]
@@ -225,21 +235,17 @@ class FrameRenderer:
         swap = dataid >= 0
         for i, d, r in zip(at[swap].tolist(), dataid[swap].tolist(), row[swap].tolist(), strict=True):
             g = geoms[i]
-            if g.objtype == _GEOM_OBJ:  # (the objid of a decor element is not a geom id)
-                g.type = _MESH_TYPE
-                g.dataid = d
-                g.mat[:] = lod.mat[r]
+            g.type = _MESH_TYPE
+            g.dataid = d
+            g.mat[:] = lod.mat[r]
 
-    def _drop_terrain(self) -> None:
+    def _drop_terrain(self, ids: np.ndarray) -> None:
         """Turns the scene's terrain tiles into geoms that draw nothing, leaving the props (as a
         scene of the props group alone would give them, with this frame's levels of detail) for
         the label pass, without building that scene again."""
-        scn, built = self._scene, self._built
-        geoms = scn.geoms[: scn.ngeom]
-        objid = np.fromiter((g.objid for g in geoms), np.int64, len(geoms))
-        for i in np.flatnonzero(built.tile_of_geom[objid] >= 0).tolist():
-            if geoms[i].objtype == _GEOM_OBJ:
-                geoms[i].type = _NO_GEOM
+        geoms = self._scene.geoms
+        for i in np.flatnonzero((ids[:, 1] >= 0) & (self._built.tile_of_geom[ids[:, 0]] >= 0)).tolist():
+            geoms[i].type = _NO_GEOM
 
     def _update_scene(self, data: mujoco.MjData, opt: mujoco.MjvOption) -> mujoco.MjvScene:
         mujoco.mjv_updateScene(
@@ -307,7 +313,7 @@ class FrameRenderer:
         )
         return np.rint(table).astype(np.uint8)
 
-    def _segment(self, viewport: mujoco.MjrRect, zbuf: np.ndarray | None) -> np.ndarray:
+    def _segment(self, viewport: mujoco.MjrRect, zbuf: np.ndarray | None, ids: np.ndarray) -> np.ndarray:
         """Renders the scene's segmentation pass; returns (H, W) uint8 label per pixel (SKY where
         nothing, 255 where terrain) and reads the pass's z-buffer into ``zbuf`` if given."""
         scn = self._scene
@@ -327,12 +333,9 @@ class FrameRenderer:
         seg = np.flipud(self._seg).astype(np.int32)
         segid = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)  # scene geom index + 1; 0 = nothing
         n = scn.ngeom
-        ids = np.fromiter(
-            (k for g in scn.geoms[:n] for k in (g.objtype, g.objid, g.segid)), np.int64, 3 * n
-        ).reshape(n, 3)
-        geom = (ids[:, 0] == _GEOM_OBJ) & (ids[:, 2] >= 0)
+        geom = (ids[:, 1] >= 0) & (ids[:, 2] >= 0)
         lut = np.full(n + 1, SKY, dtype=np.uint8)
-        lut[ids[geom, 2] + 1] = self._class_lut[ids[geom, 1]]
+        lut[ids[geom, 2] + 1] = self._class_lut[ids[geom, 0]]
         return lut[np.minimum(segid, n)]
 
     def render_front(
@@ -353,21 +356,22 @@ class FrameRenderer:
         want_depth = depth or labels
         try:
             self._update_scene(data, self._opt_front)
-            self._apply_lod(pos, self._camera.focal_px)
+            ids = self._scene_ids()
+            self._apply_lod(pos, self._camera.focal_px, ids)
             image = out = None
             if rgb:
                 image = self._colour(viewport, self._zbuf, rot)
                 if labels:
-                    self._drop_terrain()  # the same scene, props alone
-                    props = self._segment(viewport, self._zseg)
+                    self._drop_terrain(ids)  # the same scene, props alone
+                    props = self._segment(viewport, self._zseg, ids)
                     # A prop pixel shows that prop only where it is the nearest surface drawn.
                     nearest = np.flipud(self._zseg <= self._zbuf + SAME_DEPTH) & (props != SKY)
                     out = np.where(nearest, props, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
                     out = out.astype(np.uint8)
             elif labels:
-                out = self._segment(viewport, self._zbuf)
+                out = self._segment(viewport, self._zbuf, ids)
             else:  # depth alone
-                self._segment(viewport, self._zbuf)
+                self._segment(viewport, self._zbuf, ids)
         finally:
             self._model.geom_group[:] = self._built.base_group
         if not want_depth:
@@ -392,7 +396,7 @@ class FrameRenderer:
         self._cam.fixedcamid = cam_id
         focal = (height / 2) / math.tan(math.radians(self._model.cam_fovy[cam_id]) / 2)
         self._update_scene(data, self._opt_chase)
-        self._apply_lod(data.cam_xpos[cam_id].copy(), focal)
+        self._apply_lod(data.cam_xpos[cam_id].copy(), focal, self._scene_ids())
         viewport = mujoco.MjrRect(0, 0, width, height)
         mujoco.mjr_render(viewport, self._scene, self._con)
         out = np.zeros((height, width, 3), dtype=np.uint8)

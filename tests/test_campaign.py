@@ -19,7 +19,7 @@ from scipy import stats
 
 from offroad_sim.cli import main
 from offroad_sim.eval.campaign import load_campaign, run_campaign_dir
-from offroad_sim.eval.campaign.runner import RESULT_COLUMNS
+from offroad_sim.eval.campaign.runner import RESULT_COLUMNS, read_run
 from offroad_sim.eval.campaign.spec import CampaignError, campaign_from_dict
 from offroad_sim.eval.report import build_report
 from offroad_sim.eval.report.stats import poisson_rate, proportion_difference, rate_ratio, wilson
@@ -174,16 +174,41 @@ def test_resume_after_kill_9_loses_nothing_and_duplicates_nothing(tmp_path):
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)  # the main process and its worker
     proc.wait()
-    shards = [p for p in (run / "shards").glob("*.parquet") if ".events." not in p.name]
+    shards = [p for p in (run / "shards").glob("[!.]*.parquet") if ".events." not in p.name]
     assert 2 <= len(shards) < 8
-    assert not list((run / "shards").glob(".*tmp*"))  # atomic: no partial shard left behind
+    # Atomic: every shard in place is whole (a write the kill interrupted stays a hidden
+    # temporary, which the resume below clears).
+    for p in (run / "shards").glob("[!.]*.parquet"):
+        pq.read_table(p)
 
     assert main(["evaluate", "--campaign", str(spec_path), "--out", str(run)]) == 2  # a run is there
     assert main(["evaluate", "--campaign", str(spec_path), "--out", str(run), "--resume"]) == 0
     resumed = _results(run)
     assert len(resumed) == 8 and len({(r["stack"], r["seed"]) for r in resumed}) == 8
+    assert not list((run / "shards").glob(".*tmp*"))
     fresh = run_campaign_dir(load_campaign(spec_path), tmp_path / "fresh", progress=False)
     assert fresh["episodes"] == 8 and _results(tmp_path / "fresh") == resumed
+
+
+def test_a_killed_write_left_in_the_shards_is_ignored_and_cleared(tmp_path):
+    # A kill between writing a shard's temporary and renaming it leaves the temporary behind:
+    # reading the run skips it, a resume removes it, and the episode it held is driven again.
+    spec = campaign_from_dict({**TINY, "stacks": TINY["stacks"][:1]})
+    run = tmp_path / "run"
+    run_campaign_dir(spec, run, progress=False)
+    complete = _results(run)
+    shards = run / "shards"
+    one = sorted(p for p in shards.glob("*.parquet") if ".events." not in p.name)[0]
+    stale = shards / f".{one.name}.0123456789ab.tmp.parquet"
+    stale.write_bytes(one.read_bytes()[:40])  # a partial write
+    one.unlink()
+    for consolidated in ("episodes.parquet", "events.parquet"):
+        (run / consolidated).unlink()
+    episodes, _ = read_run(run)
+    assert episodes.num_rows == len(complete) - 1  # the finished shards; the partial one is skipped
+    run_campaign_dir(spec, run, resume=True, progress=False)
+    assert not stale.exists()
+    assert _results(run) == complete
 
 
 def test_ray_backend_gives_the_same_rows_as_the_local_pool(tmp_path):

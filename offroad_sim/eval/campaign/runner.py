@@ -171,6 +171,14 @@ def _events(row: dict[str, Any], result: dict[str, Any]) -> list[dict[str, Any]]
     return out
 
 
+def _shard_files(shards: Path) -> list[Path]:
+    """The finished shard files of a run (sorted): not the hidden temporaries of writes under way
+    or killed (see ``io.temp_sibling``)."""
+    if not shards.is_dir():
+        return []
+    return sorted(p for p in shards.glob("*.parquet") if not p.name.startswith("."))
+
+
 def read_run(run_dir: str | Path):
     """The run's episodes and events as pyarrow tables (the consolidated files, else the shards).
 
@@ -183,7 +191,7 @@ def read_run(run_dir: str | Path):
     run_dir = Path(run_dir)
     if (run_dir / "episodes.parquet").is_file():
         return pq.read_table(run_dir / "episodes.parquet"), pq.read_table(run_dir / "events.parquet")
-    shards = sorted((run_dir / "shards").glob("*.parquet")) if (run_dir / "shards").is_dir() else []
+    shards = _shard_files(run_dir / "shards")
     episodes = [pq.read_table(p) for p in shards if not p.name.endswith(".events.parquet")]
     if not episodes:
         raise InputError(f"{run_dir}: no campaign run here (no episodes.parquet, no shards/)")
@@ -224,13 +232,15 @@ def run_campaign_dir(
                 f"--resume: {run_dir} holds campaign {before.get('campaign')!r}, not {spec.name!r}"
             )
     shards.mkdir(parents=True, exist_ok=True)
+    for stale in shards.glob(".*.tmp*"):  # a write a kill interrupted (never renamed into place)
+        stale.unlink(missing_ok=True)
     write_json(run_dir / "campaign.json", described)
 
     jobs = spec.jobs()
     ids = [episode_id(j["stack"], j["scenario"], j["seed"]) for j in jobs]
     done = {
         p.name.removesuffix(".parquet")
-        for p in shards.glob("*.parquet")
+        for p in _shard_files(shards)
         if not p.name.endswith(".events.parquet")
     }
     todo = [i for i, eid in enumerate(ids) if eid not in done]

@@ -193,30 +193,19 @@ class FrameRenderer:
         if not self._lod:
             return
         self._apply_prop_lod(pos, focal_px, ids)
-        built, scn = self._built, self._scene
-        # The scene holds the drawn tiles first, in geom-id order (they are the world body's first
-        # geoms): index them directly, and check that assumption at the ends of the run.
-        drawn = np.flatnonzero(self._model.geom_group[built.tile_geoms] != GROUP_HIDDEN)
-        levels = np.zeros(len(built.tile_geoms), dtype=np.int64)
-        levels[drawn] = self._tile_levels(pos, focal_px, drawn)
-        n = len(drawn)
-        ordered = n <= scn.ngeom and (
-            n == 0
-            or (
-                scn.geoms[0].objid == built.tile_geoms[drawn[0]]
-                and scn.geoms[n - 1].objid == built.tile_geoms[drawn[-1]]
-            )
-        )
-        if ordered:
-            for i in np.flatnonzero(levels[drawn]):
-                tile = drawn[i]
-                scn.geoms[int(i)].dataid = built.tile_lod[tile, levels[tile]]
-            return
-        for i in range(scn.ngeom):  # any other order: find the tiles by their ids
-            g = scn.geoms[i]
-            tile = built.tile_of_geom[g.objid] if g.objtype == mujoco.mjtObj.mjOBJ_GEOM else -1
-            if tile >= 0 and levels[tile]:
-                g.dataid = built.tile_lod[tile, levels[tile]]
+        at, tiles = self._scene_tiles(ids)
+        levels = self._tile_levels(pos, focal_px, tiles)
+        geoms, lods = self._scene.geoms, self._built.tile_lod
+        for i, tile, level in zip(at.tolist(), tiles.tolist(), levels.tolist(), strict=True):
+            if level:
+                geoms[i].dataid = int(lods[tile, level])
+
+    def _scene_tiles(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scene indices of the terrain tiles in the scene and their tile indices (``ids`` from
+        ``_scene_ids``)."""
+        tile = np.where(ids[:, 1] >= 0, self._built.tile_of_geom[ids[:, 0]], -1)
+        at = np.flatnonzero(tile >= 0)
+        return at, tile[at]
 
     def _apply_prop_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
         """Draws each ellipsoid and cylinder prop in the scene as the coarsest drawing-only unit
@@ -244,7 +233,7 @@ class FrameRenderer:
         scene of the props group alone would give them, with this frame's levels of detail) for
         the label pass, without building that scene again."""
         geoms = self._scene.geoms
-        for i in np.flatnonzero((ids[:, 1] >= 0) & (self._built.tile_of_geom[ids[:, 0]] >= 0)).tolist():
+        for i in self._scene_tiles(ids)[0].tolist():
             geoms[i].type = _NO_GEOM
 
     def _update_scene(self, data: mujoco.MjData, opt: mujoco.MjvOption) -> mujoco.MjvScene:

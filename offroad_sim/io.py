@@ -22,6 +22,13 @@ def temp_sibling(path: str | Path) -> Path:
     return tmp_path
 
 
+def is_temporary(path: str | Path) -> bool:
+    """Whether ``path`` is a temporary of ``temp_sibling`` (hidden, so globs of finished files skip
+    it; one left behind is a write that a kill interrupted, never renamed into place)."""
+    name = Path(path).name
+    return name.startswith(".") and ".tmp" in name
+
+
 def read_yaml(path: str | Path, error: Callable[[str], Exception], what: str) -> Any:
     """The parsed YAML of ``path``; ``error(message)`` (naming the file) if unreadable or invalid."""
     import yaml

@@ -22,7 +22,7 @@ import numpy as np
 from offroad_sim.errors import InputError
 from offroad_sim.eval.campaign.spec import CampaignSpec, Stack
 from offroad_sim.eval.pool import run_jobs
-from offroad_sim.io import atomic_write, write_json
+from offroad_sim.io import atomic_write, is_temporary, write_json
 
 # Episode table columns and their Arrow types (scores as the TraversalScore wrapper gives them).
 EPISODE_COLUMNS = {
@@ -176,7 +176,7 @@ def _shard_files(shards: Path) -> list[Path]:
     or killed (see ``io.temp_sibling``)."""
     if not shards.is_dir():
         return []
-    return sorted(p for p in shards.glob("*.parquet") if not p.name.startswith("."))
+    return sorted(p for p in shards.glob("*.parquet") if not is_temporary(p))
 
 
 def read_run(run_dir: str | Path):
@@ -232,7 +232,7 @@ def run_campaign_dir(
                 f"--resume: {run_dir} holds campaign {before.get('campaign')!r}, not {spec.name!r}"
             )
     shards.mkdir(parents=True, exist_ok=True)
-    for stale in shards.glob(".*.tmp*"):  # a write a kill interrupted (never renamed into place)
+    for stale in (p for p in shards.iterdir() if is_temporary(p)):  # writes a kill interrupted
         stale.unlink(missing_ok=True)
     write_json(run_dir / "campaign.json", described)
 

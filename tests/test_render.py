@@ -1,5 +1,5 @@
 """The fast renderer keeps labels exact: culling, levels of detail (terrain and props), the
-props-only label pass, the sky."""
+props' label pass (drawn outside MuJoCo's renderer), the sky."""
 
 from __future__ import annotations
 
@@ -10,14 +10,30 @@ import sys
 import numpy as np
 import pytest
 
-from offroad_sim.classes import SKY
+from offroad_sim.classes import HIGH_VEGETATION, SKY
 from offroad_sim.sim.gl import mujoco, shared_context
-from offroad_sim.sim.mjcf import BUILTIN_SLICES, BUILTIN_STACKS, surface_error, unit_cylinder, unit_sphere
+from offroad_sim.sim.mjcf import (
+    BUILTIN_SLICES,
+    BUILTIN_STACKS,
+    capsule_mesh,
+    split_for_mujoco_shading,
+    surface_error,
+    unit_box,
+    unit_cylinder,
+    unit_sphere,
+)
 from offroad_sim.sim.render import LOD_MAX_ERROR_PX, SAME_DEPTH
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import Pose2, generate_world
 
 POSITIONS_M = (3.0, 18.0, 33.0, 48.0, 63.0)
+
+
+def _same_surface(depth_a, depth_b, renderer):
+    """Whether two depth images [m] differ by at most SAME_DEPTH in the z-buffer they were read from."""
+    near, far = renderer._near, renderer._far
+    z = [(1.0 - near / d.astype(np.float64)) / (1.0 - near / far) for d in (depth_a, depth_b)]
+    return np.abs(z[0] - z[1]).max() <= SAME_DEPTH
 
 
 @pytest.fixture(scope="module")
@@ -38,13 +54,38 @@ def _frames(world, px, positions=POSITIONS_M, **flags):
 
 
 def test_props_pass_gives_the_labels_of_a_full_segmentation_pass(world):
-    # With RGB, labels come from a props-only segmentation pass compared in depth with the colour
-    # pass; without RGB, from one segmentation pass of everything. Both must agree pixel for pixel.
-    for with_rgb, labels_only in _frames(world, 64):
-        assert labels_only.rgb is None
-        np.testing.assert_array_equal(with_rgb.labels, labels_only.labels)
-        np.testing.assert_array_equal(with_rgb.confounder_mask, labels_only.confounder_mask)
-        np.testing.assert_array_equal(with_rgb.depth, labels_only.depth)
+    # With RGB, labels come from the props' label pass compared in depth with the colour pass;
+    # without RGB, from MuJoCo's terrain and the label pass's props in one depth buffer. Labels
+    # must agree pixel for pixel; depth too, to the z-buffer's rounding (the colour pass's props
+    # are lit, the label pass's not: the same transform through two pipelines).
+    sim = Simulation(world, camera_spec_for(world, 64, 64))
+    try:
+        for s in POSITIONS_M:
+            sim.reset(Pose2(*world.trail.point_at(s)))
+            with_rgb, labels_only = sim.render_front(), sim.render_front(rgb=False)
+            assert labels_only.rgb is None
+            np.testing.assert_array_equal(with_rgb.labels, labels_only.labels)
+            np.testing.assert_array_equal(with_rgb.confounder_mask, labels_only.confounder_mask)
+            assert _same_surface(with_rgb.depth, labels_only.depth, sim.renderer)
+            assert (with_rgb.depth != labels_only.depth).mean() < 0.01
+    finally:
+        sim.close()
+
+
+def test_realtime_shadows_leave_the_props_to_mujoco_with_labels_still_exact(world):
+    # MuJoCo's shadow pass needs the props as casters, so with realtime shadows MuJoCo draws them
+    # and the label pass compares depth with the colour pass to within SAME_DEPTH.
+    sim = Simulation(world, camera_spec_for(world, 64, 64), shadows="realtime")
+    try:
+        assert sim.renderer._props_cast_shadows
+        for s in POSITIONS_M[:3]:
+            sim.reset(Pose2(*world.trail.point_at(s)))
+            with_rgb, labels_only = sim.render_front(), sim.render_front(rgb=False)
+            assert (with_rgb.labels != labels_only.labels).mean() < 0.002  # ties at prop-ground contacts
+            assert (with_rgb.labels >= HIGH_VEGETATION).sum() > 20
+            assert _same_surface(with_rgb.depth, labels_only.depth, sim.renderer)
+    finally:
+        sim.close()
 
 
 def test_culling_never_drops_a_visible_object(world):
@@ -157,19 +198,32 @@ def test_unit_sphere_meshes_are_closed_outward_and_inscribed(slices, stacks):
     assert 1 - math.cos(math.pi / slices) <= err < 1 - math.cos(math.pi / slices) * math.cos(math.pi / stacks)
 
 
-def test_finest_cylinder_mesh_draws_the_built_in_surface():
-    # Trunks are drawn as a mesh of the built-in cylinder's side and caps in 40 triangles instead
-    # of 220: the same depth at every pixel.
-    assert surface_error(*unit_cylinder(BUILTIN_SLICES)[::2]) == pytest.approx(
-        1 - math.cos(math.pi / BUILTIN_SLICES)
-    )
+@pytest.mark.parametrize(
+    "shape, size, max_colour_diff",
+    [
+        # Trunks: the built-in cylinder's side and caps in 40 triangles instead of 220.
+        ("cylinder", (0.2, 1.0, 1.0), 2),
+        # Ellipsoids: the built-in sphere's layout, as triangles where MuJoCo draws quads.
+        ("ellipsoid", (0.6, 0.4, 0.9), 8),
+    ],
+)
+def test_finest_prop_meshes_draw_the_built_in_surfaces(shape, size, max_colour_diff):
+    # The same silhouette and depth at every pixel as MuJoCo's own shape; colours differ only by
+    # how the lighting is interpolated across the facets.
+    if shape == "cylinder":
+        mesh_arrays, scale = unit_cylinder(BUILTIN_SLICES), np.array([size[0], size[0], size[1]])
+        assert surface_error(*mesh_arrays[::2]) == pytest.approx(1 - math.cos(math.pi / BUILTIN_SLICES))
+        geom_type, geom_size = mujoco.mjtGeom.mjGEOM_CYLINDER, [size[0], size[1], 0.0]
+    else:
+        mesh_arrays, scale = unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS), np.array(size)
+        geom_type, geom_size = mujoco.mjtGeom.mjGEOM_ELLIPSOID, list(size)
     spec = mujoco.MjSpec()
     spec.visual.quality.numslices, spec.visual.quality.numstacks = BUILTIN_SLICES, BUILTIN_STACKS
     spec.visual.global_.offwidth = spec.visual.global_.offheight = 96
-    vert, normal, face = unit_cylinder(BUILTIN_SLICES)
-    mesh = spec.add_mesh(name="trunk")
+    vert, normal, face = split_for_mujoco_shading(*mesh_arrays)
+    mesh = spec.add_mesh(name="m")
     mesh.uservert, mesh.usernormal, mesh.userface = vert.ravel(), normal.ravel(), face.ravel()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.2, 1.0, 0.0], euler=[0.3, 0.0, 0.4])
+    spec.worldbody.add_geom(type=geom_type, size=geom_size, euler=[0.3, 0.0, 0.4])
     spec.worldbody.add_camera(name="c", pos=[0.0, -3.0, 1.0], xyaxes=[1, 0, 0, 0, 0.3, 1], fovy=60)
     model = spec.compile()
     shared_context().make_current()
@@ -188,8 +242,8 @@ def test_finest_cylinder_mesh_draws_the_built_in_surface():
             )
             if as_mesh:
                 g = scn.geoms[0]
-                g.type, g.dataid = mujoco.mjtGeom.mjGEOM_MESH, 2 * model.mesh("trunk").id
-                g.mat[:] = g.mat * np.array([0.2, 0.2, 1.0])
+                g.type, g.dataid = mujoco.mjtGeom.mjGEOM_MESH, 2 * model.mesh("m").id
+                g.mat[:] = g.mat * scale
             mujoco.mjr_render(viewport, scn, con)
             rgb, depth = np.zeros((96, 96, 3), np.uint8), np.zeros((96, 96), np.float32)
             mujoco.mjr_readPixels(rgb, depth, viewport, con)
@@ -197,36 +251,115 @@ def test_finest_cylinder_mesh_draws_the_built_in_surface():
     finally:
         con.free()
     (rgb0, z0), (rgb1, z1) = images
-    assert (z0 < 1).sum() > 500  # the trunk fills a good part of the frame
+    assert (z0 < 1).sum() > 500  # the shape fills a good part of the frame
     np.testing.assert_array_equal(z0 < 1, z1 < 1)  # the same silhouette
     assert np.abs(z0 - z1).max() <= SAME_DEPTH  # the same surface (rounding of other triangles)
-    assert np.abs(rgb0 - rgb1).max() <= 2  # lighting interpolated over fewer vertices
+    assert np.abs(rgb0 - rgb1).max() <= max_colour_diff
+    assert np.abs(rgb0 - rgb1).mean() < 0.2
+
+
+def test_meshes_split_where_mujoco_shades_flat():
+    # MuJoCo's renderer shades a mesh corner with its face's normal where the vertex normal is more
+    # than about 37 degrees off; the split meshes carry that normal, so a renderer drawing their
+    # vertices with their own normals shades as MuJoCo does, and MuJoCo shades them as given.
+    vert, normal, face = unit_sphere(4, 2)  # an octahedron-like sphere: every corner flat
+    v2, n2, f2 = split_for_mujoco_shading(vert, normal, face)
+    assert len(v2) == 3 * len(face)
+    np.testing.assert_allclose(v2[f2], vert[face])  # the same triangles
+    a, b, c = v2[f2[:, 0]], v2[f2[:, 1]], v2[f2[:, 2]]
+    flat = np.cross(b - a, c - a)
+    flat /= np.linalg.norm(flat, axis=1, keepdims=True)
+    np.testing.assert_allclose(n2[f2], np.repeat(flat[:, None, :], 3, axis=1), atol=1e-12)
+    again = split_for_mujoco_shading(v2, n2, f2)
+    np.testing.assert_array_equal(again[2], f2)  # its own result
+    v3, _, _ = split_for_mujoco_shading(*unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS))
+    assert len(v3) == len(unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS)[0])  # smooth enough: shared
 
 
 def test_prop_levels_of_detail_stay_under_half_a_pixel(world):
     sim = Simulation(world, camera_spec_for(world, 96, 96))
     try:
-        renderer, lod = sim.renderer, sim.renderer._prop_lod
-        coarse = meshes = 0
+        renderer, props = sim.renderer, sim.renderer._props
+        chosen = []
+        levels_of = renderer._prop_levels
+        renderer._prop_levels = lambda pos, focal, rows: (
+            chosen.append((pos, rows, levels_of(pos, focal, rows))) or chosen[-1][2]
+        )
+        coarse = drawn = 0
         for s in POSITIONS_M:
+            chosen.clear()
             sim.reset(Pose2(*world.trail.point_at(s)))
-            sim.render_front()  # the scene keeps the label pass's props, as drawn
-            cam = sim.data.cam_xpos[sim.built.front_camera]
-            for g in renderer._scene.geoms[: renderer._scene.ngeom]:
-                if g.type != mujoco.mjtGeom.mjGEOM_MESH:
-                    continue
-                meshes += 1
-                row = lod.row[g.objid]
-                level = list(lod.dataid[row]).index(g.dataid)
-                shape = int(sim.model.geom_type[g.objid])
-                assert shape in (int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
-                if shape == int(mujoco.mjtGeom.mjGEOM_ELLIPSOID) or level:  # coarser than built-in
+            sim.render_front()
+            ((cam, rows, levels),) = chosen
+            drawn += len(rows)
+            for row, level in zip(rows, levels, strict=True):
+                assert props.mesh[row, level] >= 0
+                if level:
                     coarse += 1
-                    dist = np.linalg.norm(lod.centre[row] - cam) - lod.radius[row]
-                    assert lod.error_m[row, level] * renderer._camera.focal_px <= LOD_MAX_ERROR_PX * dist
-        assert meshes >= 15 and coarse >= 10  # the far props do get coarser
+                    dist = np.linalg.norm(props.centre[row] - cam) - props.radius[row]
+                    assert props.error_m[row, level] * renderer._camera.focal_px <= LOD_MAX_ERROR_PX * dist
+                if (
+                    level + 1 < props.mesh.shape[1] and props.mesh[row, level + 1] >= 0
+                ):  # the coarsest that passes
+                    dist = np.linalg.norm(props.centre[row] - cam) - props.radius[row]
+                    assert props.error_m[row, level + 1] * renderer._camera.focal_px > LOD_MAX_ERROR_PX * dist
+        assert drawn >= 15 and coarse >= 10  # the far props do get coarser
     finally:
         sim.close()
+
+
+@pytest.mark.parametrize("scenario, seed", [("trail_easy", 2), ("rock_on_trail", 0)])
+def test_props_drawn_outside_mujoco_look_as_mujoco_draws_them(scenario, seed):
+    # The renderer draws the props itself, lit as MuJoCo lights them, in one call. With the sun's
+    # shadow pass on it must let MuJoCo draw them instead (its shadow casters); forcing that path
+    # gives MuJoCo's own image of the same triangles to compare with: the same labels, the same
+    # depth to the z-buffer's rounding, the same colours but for rounding in the lighting.
+    # rock_on_trail has a log (a capsule).
+    world = generate_world(scenario, seed)
+    ours = Simulation(world, camera_spec_for(world, 96, 96))
+    theirs = Simulation(world, camera_spec_for(world, 96, 96))
+    try:
+        theirs.renderer._props_cast_shadows = True
+        classes = set()
+        for s in (5.0, 20.0, 35.0):
+            frames = []
+            for sim in (ours, theirs):
+                sim.reset(Pose2(*world.trail.point_at(s)))
+                frames.append(sim.render_front())
+            a, b = frames
+            assert (a.labels == b.labels).mean() > 0.999
+            assert _same_surface(a.depth, b.depth, ours.renderer)
+            diff = np.abs(a.rgb.astype(int) - b.rgb)
+            assert diff.mean() < 0.2 and np.percentile(diff, 99.9) <= 2
+            prop = a.labels >= HIGH_VEGETATION  # classes only props have: vegetation, obstacles
+            assert prop.sum() > 50
+            classes |= set(np.unique(a.labels[prop]).tolist())
+        if scenario == "rock_on_trail":
+            log = [
+                g
+                for g in ours.built.obstacle_geoms
+                if ours.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+            ]
+            assert log and ours.renderer._props.row[log[0]] >= 0
+        assert len(classes) >= 2
+    finally:
+        ours.close()
+        theirs.close()
+
+
+def test_capsule_and_box_meshes_are_closed_and_outward():
+    for vert, _, face in (capsule_mesh(0.2, 1.5, BUILTIN_SLICES, BUILTIN_STACKS), unit_box()):
+        edges = np.sort(np.concatenate([face[:, [0, 1]], face[:, [1, 2]], face[:, [2, 0]]]), axis=1)
+        _, count = np.unique(edges, axis=0, return_counts=True)
+        if len(vert) != 24:  # the cube has its own vertices per face: closed as a surface, not by index
+            assert (count == 2).all()
+        a, b, c = vert[face[:, 0]], vert[face[:, 1]], vert[face[:, 2]]
+        assert (np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) > 0).all()
+    vert = capsule_mesh(0.2, 1.5, BUILTIN_SLICES, BUILTIN_STACKS)[0]
+    assert vert[:, 2].min() == pytest.approx(-1.7) and vert[:, 2].max() == pytest.approx(1.7)
+    assert np.hypot(vert[:, 0], vert[:, 1]).max() == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="even"):
+        capsule_mesh(0.2, 1.5, 10, 5)
 
 
 def test_no_exception_at_exit_without_close():

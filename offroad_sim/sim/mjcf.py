@@ -5,9 +5,11 @@ out the tiles a camera cannot see; each tile carries its crop of the ground text
 has coarser heightfields for drawing only (levels of detail: every 2nd, 4th, ... vertex of the same
 heights; assets without geoms, so physics never sees them), with the largest vertical error of each
 against the full heights, so the renderer can draw far terrain with fewer triangles when the error is
-below a pixel. The props' ellipsoids and cylinders get drawing-only meshes the same way: unit spheres
-and cylinders of fewer facets than MuJoCo's built-in shapes, with the largest distance of each from the
-true surface, so the renderer can draw a small or far prop with fewer triangles.
+below a pixel. Every prop is drawn as a drawing-only mesh the same way: unit spheres (the finest is
+MuJoCo's own sphere surface) and cylinders of fewer facets for ellipsoids and trunks, a unit cube for
+boxes and one mesh per capsule, each with its largest distance from the geom's true surface, so the
+renderer can draw a small or far prop with fewer triangles, and draw the props' labels itself from
+the same triangles.
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ DISTANT_MATERIAL = "distant_ground"
 LOD_LEVELS = 5  # level k keeps every 2**k-th vertex of a tile (level 0: the physics tile itself)
 BUILTIN_SLICES, BUILTIN_STACKS = 10, 6  # MuJoCo's tessellation of its built-in ellipsoids and cylinders
 # Drawing-only prop meshes, finest first: (slices, stacks) of unit spheres for ellipsoids, slices of
-# unit cylinders. A sphere level of (0, 0) is MuJoCo's built-in sphere (left as it is); the finest
-# cylinder has the built-in's slices, so the same surface, in 40 triangles instead of 220.
-SPHERE_LODS = ((0, 0), (8, 4), (6, 4), (4, 2))
+# unit cylinders. The finest of each has the built-in shape's slices and stacks, so it draws the same
+# surface (the cylinder in 40 triangles instead of 220); capsules get one mesh each of the same
+# tessellation, boxes a unit cube.
+SPHERE_LODS = ((BUILTIN_SLICES, BUILTIN_STACKS), (8, 4), (6, 4), (4, 2))
 CYLINDER_LODS = (BUILTIN_SLICES, 6, 4)
-PROP_LOD_KINDS = ("ellipsoid", "cylinder")  # row of BuiltModel.prop_lod_mesh per kind
+PROP_LOD_LEVELS = max(len(SPHERE_LODS), len(CYLINDER_LODS))  # columns of BuiltModel.prop_lod_mesh
 
 _SHAPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
@@ -76,14 +79,12 @@ class BuiltModel:
         tile_lod_error_m: (ntiles, levels) largest vertical error of each level against the
             tile's full heights [m] (inf where the level does not exist).
         tile_box: (ntiles, 6) axis-aligned bounds of each tile: x0, y0, z0, x1, y1, z1 [m].
-        prop_lod_kind: (ngeom,) row of ``prop_lod_mesh`` for prop geoms with drawing-only meshes
-            (index into PROP_LOD_KINDS), -1 for the others.
-        prop_lod_mesh: (kinds, levels) mesh ids of those meshes, finest first; -1: draw the geom
-            as MuJoCo does (the built-in shape), -2: no such level.
-        prop_lod_error: (kinds, levels) largest distance of each mesh from the true unit surface
-            (inf where there is no level; the built-in sphere's own error at level 0).
-        prop_lod_scale: (ngeom, 3) the unit mesh's scale for each such geom [m] (ellipsoid semi-axes;
-            cylinder radius, radius, half-length).
+        prop_lod_mesh: (ngeom, PROP_LOD_LEVELS) ids of the drawing-only meshes each prop geom is
+            drawn with, finest first; -1 where there is no such level and for geoms that are not props.
+        prop_lod_error_m: (ngeom, PROP_LOD_LEVELS) largest distance of each of those meshes, as
+            drawn for the geom, from the geom's true surface [m] (inf where there is no level).
+        prop_lod_scale: (ngeom, 3) scale of the mesh's axes for each prop geom [m] (ellipsoid
+            semi-axes; cylinder radius, radius, half-length; box half-sizes; 1 for a capsule's own mesh).
         tree_geoms: ids of tall props (tree parts) whose shadows reach far.
         obstacle_geoms: ids of collidable prop geoms.
         vehicle_geoms: ids of the ego vehicle's geoms.
@@ -101,9 +102,8 @@ class BuiltModel:
     tile_lod: np.ndarray
     tile_lod_error_m: np.ndarray
     tile_box: np.ndarray
-    prop_lod_kind: np.ndarray
     prop_lod_mesh: np.ndarray
-    prop_lod_error: np.ndarray
+    prop_lod_error_m: np.ndarray
     prop_lod_scale: np.ndarray
     tree_geoms: np.ndarray
     obstacle_geoms: np.ndarray
@@ -248,6 +248,7 @@ def build_model(
                     )
 
     lod_mesh_names = _add_prop_meshes(spec)
+    capsule_meshes: dict[str, float] = {}  # capsule geom -> its radius (its mesh: f"{name}_mesh")
     prop_geom_names: list[tuple[str, int, int, bool, bool]] = []
     for i, prop in enumerate(world.props):
         for j, part in enumerate(prop.parts):
@@ -258,11 +259,16 @@ def build_model(
                 size=list(part.size) + [0.0] * (3 - len(part.size)),
                 pos=list(part.pos),
                 quat=list(part.quat),
-                rgba=list(part.rgba),
+                rgba=[round(c * 255) / 255 for c in part.rgba],  # 8-bit colours: drawn exactly from a buffer
                 contype=1 if part.collidable else 0,
                 conaffinity=0,
                 group=GROUP_PROPS,
             )
+            if part.shape == "capsule":
+                radius, half_len = part.size[0], part.size[1]
+                mesh = spec.add_mesh(name=f"{name}_mesh")
+                _set_mesh(mesh, *capsule_mesh(radius, half_len, BUILTIN_SLICES, BUILTIN_STACKS))
+                capsule_meshes[name] = radius
             prop_geom_names.append((name, i, part.class_id, part.collidable, prop.kind == "tree"))
 
     front = spec.camera("front")
@@ -314,8 +320,8 @@ def build_model(
         if collidable:
             obstacles.append(gid)
     vehicle = np.flatnonzero(geom_class == VEHICLE_GEOM)
-    lod_kind, lod_mesh, lod_error, lod_scale = _prop_lods(
-        model, np.array(props, dtype=np.int64), lod_mesh_names
+    lod_mesh, lod_error, lod_scale = _prop_lods(
+        model, np.array(props, dtype=np.int64), lod_mesh_names, capsule_meshes
     )
     return BuiltModel(
         model=model,
@@ -328,9 +334,8 @@ def build_model(
         tile_lod=tile_lod,
         tile_lod_error_m=tile_lod_error,
         tile_box=tile_box,
-        prop_lod_kind=lod_kind,
         prop_lod_mesh=lod_mesh,
-        prop_lod_error=lod_error,
+        prop_lod_error_m=lod_error,
         prop_lod_scale=lod_scale,
         tree_geoms=np.array(trees, dtype=np.int64),
         obstacle_geoms=np.array(obstacles, dtype=np.int64),
@@ -341,91 +346,127 @@ def build_model(
     )
 
 
-def _add_prop_meshes(spec: mujoco.MjSpec) -> list[list[str | None]]:
+_UNIT_MESH_SHAPES = {  # geom type -> (kind name, levels) of the unit meshes it is drawn with
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): ("sphere", SPHERE_LODS),
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): ("cylinder", CYLINDER_LODS),
+    int(mujoco.mjtGeom.mjGEOM_BOX): ("box", (None,)),
+}
+
+
+def _unit_mesh(kind: str, level) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if kind == "sphere":
+        return unit_sphere(*level)
+    if kind == "cylinder":
+        return unit_cylinder(level)
+    return unit_box()
+
+
+def _add_prop_meshes(spec: mujoco.MjSpec) -> dict[int, list[str]]:
     """Adds the drawing-only unit meshes (no geom uses them, so physics never sees them); returns
-    their names per kind and level (None: MuJoCo's built-in shape)."""
-    names: list[list[str | None]] = []
-    for kind, levels in zip(PROP_LOD_KINDS, (SPHERE_LODS, CYLINDER_LODS), strict=True):
-        row: list[str | None] = []
+    their names, finest first, per geom type they draw."""
+    names: dict[int, list[str]] = {}
+    for geom_type, (kind, levels) in _UNIT_MESH_SHAPES.items():
+        row = []
         for level in levels:
-            if level == (0, 0):
-                row.append(None)
-                continue
-            vert, normal, face = unit_sphere(*level) if kind == "ellipsoid" else unit_cylinder(level)
-            name = f"lod_{kind}_{level}" if kind == "cylinder" else f"lod_{kind}_{level[0]}x{level[1]}"
-            mesh = spec.add_mesh(name=name)
-            mesh.uservert = vert.ravel().tolist()
-            mesh.usernormal = normal.ravel().tolist()
-            mesh.userface = face.ravel().tolist()
-            row.append(name)
-        names.append(row)
+            tag = "x".join(str(v) for v in np.atleast_1d(level)) if level is not None else "unit"
+            mesh = spec.add_mesh(name=f"lod_{kind}_{tag}")
+            _set_mesh(mesh, *_unit_mesh(kind, level))
+            row.append(mesh.name)
+        names[geom_type] = row
     return names
 
 
+def _set_mesh(mesh: mujoco.MjsMesh, vert: np.ndarray, normal: np.ndarray, face: np.ndarray) -> None:
+    """Gives a spec mesh its vertices, normals and triangles, split as MuJoCo's renderer shades them
+    (``split_for_mujoco_shading``), so that a renderer drawing the compiled vertices with their own
+    normals shades each corner as MuJoCo does."""
+    vert, normal, face = split_for_mujoco_shading(vert, normal, face)
+    mesh.uservert, mesh.usernormal, mesh.userface = vert.ravel(), normal.ravel(), face.ravel()
+
+
+MUJOCO_FLAT_COS = 0.8  # MuJoCo's mesh upload shades a corner flat where cos(vertex, face normal) < this
+
+
+def split_for_mujoco_shading(
+    vert: np.ndarray, normal: np.ndarray, face: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same triangles with each corner's vertex carrying the normal MuJoCo's renderer gives it:
+    its vertex normal, or its face's normal where they differ by more than MuJoCo allows (then the
+    corner gets a vertex of its own). A mesh made so is its own result: MuJoCo shades it as given."""
+    a, b, c = vert[face[:, 0]], vert[face[:, 1]], vert[face[:, 2]]
+    flat = np.cross(b - a, c - a)
+    flat /= np.linalg.norm(flat, axis=1, keepdims=True)
+    corner_normal = normal[face]  # (f, 3, 3)
+    keep = np.einsum("fcj,fj->fc", corner_normal, flat) >= MUJOCO_FLAT_COS
+    corner_normal = np.where(keep[..., None], corner_normal, flat[:, None, :])
+    # One vertex per distinct (vertex, normal): the kept corners share theirs, flat ones their face's.
+    key = np.where(keep, face, -1 - np.arange(face.size).reshape(face.shape))
+    _, first, inverse = np.unique(key.ravel(), return_index=True, return_inverse=True)
+    src = face.ravel()[first]
+    return vert[src], corner_normal.reshape(-1, 3)[first], inverse.reshape(face.shape).astype(np.int64)
+
+
 def _prop_lods(
-    model: mujoco.MjModel, props: np.ndarray, names: list[list[str | None]]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """BuiltModel's prop_lod_* arrays (see there) from the compiled model."""
-    width = max(len(row) for row in names)
-    mesh = np.full((len(names), width), -2, dtype=np.int64)
-    error = np.full((len(names), width), np.inf)
-    for k, row in enumerate(names):
-        for level, name in enumerate(row):
-            if name is None:  # the built-in sphere: its error, for the level test's baseline
-                mesh[k, level] = -1
-                error[k, level] = surface_error(*unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS)[::2])
-                continue
-            mid = model.mesh(name).id
-            # MuJoCo keeps these centred, symmetric meshes in their own frame (checked, as the
-            # renderer places them with the geom's frame alone).
-            if (
-                np.abs(model.mesh_pos[mid]).max() > 1e-6
-                or np.abs(model.mesh_quat[mid] - [1, 0, 0, 0]).max() > 1e-6
-            ):
-                raise RuntimeError(
-                    f"mesh {name}: MuJoCo moved its frame; the prop levels of detail assume it did not"
-                )
-            adr, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
-            fadr, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
-            mesh[k, level] = mid
-            error[k, level] = surface_error(model.mesh_vert[adr : adr + n], model.mesh_face[fadr : fadr + nf])
-    if (np.diff(error, axis=1) <= 0).any():  # the renderer picks a level by counting those that pass
-        raise RuntimeError(f"prop levels of detail must grow coarser, errors {error.tolist()}")
-    kind = np.full(model.ngeom, -1, dtype=np.int64)
+    model: mujoco.MjModel, props: np.ndarray, names: dict[int, list[str]], capsules: dict[str, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """BuiltModel's prop_lod_* arrays (see there) from the compiled model; raises if a prop's shape
+    has no mesh or MuJoCo moved a mesh's frame."""
+    mesh = np.full((model.ngeom, PROP_LOD_LEVELS), -1, dtype=np.int64)
+    error = np.full((model.ngeom, PROP_LOD_LEVELS), np.inf)
     scale = np.zeros((model.ngeom, 3))
-    types = model.geom_type[props]
-    for k, geom_type in enumerate((mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_CYLINDER)):
-        ids = props[types == geom_type]
-        kind[ids] = k
+    used = [name for row in names.values() for name in row] + [f"{name}_mesh" for name in capsules]
+    for name in used:
+        mid = model.mesh(name).id
+        # The renderer places these centred, symmetric meshes with the geom's frame alone.
+        if (
+            np.abs(model.mesh_pos[mid]).max() > 1e-6
+            or np.abs(model.mesh_quat[mid] - [1, 0, 0, 0]).max() > 1e-6
+        ):
+            raise RuntimeError(f"mesh {name}: MuJoCo moved its frame; the prop meshes assume it did not")
+    sphere_error = surface_error(*unit_sphere(BUILTIN_SLICES, BUILTIN_STACKS)[::2])
+    for geom_type, row in names.items():
+        ids = props[model.geom_type[props] == geom_type]
+        if not len(ids):
+            continue
+        unit_error = np.array([_mesh_error(model, model.mesh(name).id, geom_type) for name in row])
+        if (np.diff(unit_error) <= 0).any():  # the renderer picks a level by counting those that pass
+            raise RuntimeError(f"prop levels of detail must grow coarser, errors {unit_error.tolist()}")
         size = model.geom_size[ids]
-        scale[ids] = size if k == 0 else np.stack([size[:, 0], size[:, 0], size[:, 1]], axis=1)
-    return kind, mesh, error, scale
+        if geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            scale[ids] = np.stack([size[:, 0], size[:, 0], size[:, 1]], axis=1)
+            extent = size[:, 0]  # the error is radial; the caps are exact
+        else:
+            scale[ids] = size
+            extent = size.max(axis=1)
+        mesh[ids, : len(row)] = [model.mesh(name).id for name in row]
+        error[ids, : len(row)] = unit_error[None, :] * extent[:, None]
+    for name, radius in capsules.items():
+        gid = model.geom(name).id
+        mesh[gid, 0] = model.mesh(f"{name}_mesh").id
+        error[gid, 0] = sphere_error * radius  # its caps are the sphere's halves; its side is exact
+        scale[gid] = 1.0
+    missing = props[mesh[props, 0] < 0]
+    if len(missing):
+        shapes = sorted({mujoco.mjtGeom(int(t)).name for t in model.geom_type[missing]})
+        raise ValueError(f"props of shape {shapes} have no drawing mesh; allowed shapes: {sorted(_SHAPES)}")
+    return mesh, error, scale
+
+
+def _mesh_error(model: mujoco.MjModel, mid: int, geom_type: int) -> float:
+    """Largest distance of a unit mesh from its true unit surface (0 for the cube)."""
+    if geom_type == mujoco.mjtGeom.mjGEOM_BOX:
+        return 0.0
+    adr, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+    fadr, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+    return surface_error(model.mesh_vert[adr : adr + n], model.mesh_face[fadr : fadr + nf])
 
 
 def unit_sphere(slices: int, stacks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertices, unit normals and counter-clockwise (outward) triangles of a sphere of radius 1
     with ``slices`` meridians and ``stacks`` bands from pole to pole, laid out as MuJoCo's own."""
-    rings = [
-        (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
-        for i in range(1, stacks)
-        for el in [-math.pi / 2 + math.pi * i / stacks]
-        for az in (2 * math.pi * j / slices for j in range(slices))
-    ]
-    vert = np.array([(0.0, 0.0, -1.0), *rings, (0.0, 0.0, 1.0)])
-    top = len(vert) - 1
-    face = []
-    for j in range(slices):
-        a, b = 1 + j, 1 + (j + 1) % slices
-        face.append((0, b, a))  # south cap
-        c, d = top - slices + j, top - slices + (j + 1) % slices
-        face.append((c, d, top))  # north cap
-    for i in range(stacks - 2):
-        lo, hi = 1 + i * slices, 1 + (i + 1) * slices
-        for j in range(slices):
-            a, b = lo + j, lo + (j + 1) % slices
-            c, d = hi + j, hi + (j + 1) % slices
-            face += [(a, b, d), (a, d, c)]
-    return vert, vert.copy(), np.array(face, dtype=np.int64)
+    rings = [_ring(slices, i, stacks) for i in range(1, stacks)]
+    vert = np.concatenate([[(0.0, 0.0, -1.0)], *rings, [(0.0, 0.0, 1.0)]])
+    return vert, vert.copy(), _banded_faces(slices, stacks - 1)
 
 
 def unit_cylinder(slices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -445,6 +486,66 @@ def unit_cylinder(slices: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         face.append((centre_lo, 2 * s + k, 2 * s + j))  # bottom, facing -z
         face.append((centre_hi, 3 * s + j, 3 * s + k))  # top, facing +z
     return vert, normal, np.array(face, dtype=np.int64)
+
+
+def capsule_mesh(
+    radius: float, half_len: float, slices: int, stacks: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and outward triangles of a capsule along z [m]: a sphere of
+    ``slices`` x ``stacks`` (even) cut at its equator ring, the halves moved apart by the cylinder."""
+    if stacks % 2:
+        raise ValueError(f"capsule_mesh: stacks must be even, got {stacks}")
+    rings = [_ring(slices, i, stacks) for i in range(1, stacks)]
+    south, north = rings[: stacks // 2], rings[stacks // 2 - 1 :]  # the equator ring in both
+    normal = np.concatenate([[(0.0, 0.0, -1.0)], *south, *north, [(0.0, 0.0, 1.0)]])
+    z = np.concatenate([[-1.0], np.full(len(south) * slices, -1.0), np.full(len(north) * slices, 1.0), [1.0]])
+    vert = normal * radius + np.outer(z * half_len, [0.0, 0.0, 1.0])
+    return vert, normal, _banded_faces(slices, len(south) + len(north))
+
+
+def _ring(slices: int, i: int, stacks: int) -> np.ndarray:
+    """(slices, 3) unit vectors of ring ``i`` of a sphere of ``stacks`` bands (1: nearest the south pole)."""
+    el = -math.pi / 2 + math.pi * i / stacks
+    az = 2 * math.pi * np.arange(slices) / slices
+    return np.stack(
+        [math.cos(el) * np.cos(az), math.cos(el) * np.sin(az), np.full(slices, math.sin(el))], axis=1
+    )
+
+
+def _banded_faces(slices: int, rings: int) -> np.ndarray:
+    """Counter-clockwise (outward) triangles of a closed surface of ``rings`` rings of ``slices``
+    vertices between a south pole (vertex 0) and a north pole (the last)."""
+    top = 1 + rings * slices
+    face = []
+    for j in range(slices):
+        a, b = 1 + j, 1 + (j + 1) % slices
+        face.append((0, b, a))  # south cap
+        c, d = top - slices + j, top - slices + (j + 1) % slices
+        face.append((c, d, top))  # north cap
+    for i in range(rings - 1):
+        lo, hi = 1 + i * slices, 1 + (i + 1) * slices
+        for j in range(slices):
+            a, b = lo + j, lo + (j + 1) % slices
+            c, d = hi + j, hi + (j + 1) % slices
+            face += [(a, b, d), (a, d, c)]
+    return np.array(face, dtype=np.int64)
+
+
+def unit_box() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and outward triangles of the cube [-1, 1]^3, four vertices a face
+    (sharp edges)."""
+    vert, normal, face = [], [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            n = np.zeros(3)
+            n[axis] = sign
+            u, v = np.roll(np.eye(3), -axis, axis=0)[1:] * [[1.0], [sign]]  # u x v = n
+            base = len(vert)
+            for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                vert.append(n + du * u + dv * v)
+                normal.append(n)
+            face += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+    return np.array(vert), np.array(normal), np.array(face, dtype=np.int64)
 
 
 def surface_error(vert: np.ndarray, face: np.ndarray) -> float:

@@ -1,19 +1,27 @@
 """Offscreen rendering of camera frames with exact ground-truth labels.
 
-One RGB pass (with the sun's shadow pass) reads colour and depth together. A segmentation pass of
-the props alone then gives the prop under every pixel, with its depth: a pixel shows that prop
-where its depth equals the colour pass's (same geometry, same rasterisation), else terrain or sky.
-Prop pixels take their geom's class; terrain pixels are back-projected with the depth into the
-world and read the class raster; pixels hitting nothing (or beyond the far plane) are sky. Without
-RGB (``rgb=False``), one segmentation pass of terrain and props gives labels and depth at once.
+MuJoCo's renderer draws the terrain; the props are drawn outside it, all in one draw call
+(``gl.draw_triangles``), where MuJoCo's renderer makes a draw call and a round of state changes per
+geom: under software GL that per-geom cost, not their triangles, was most of what props cost.
 
-Under software GL the cost is the terrain's triangles, so only what the camera can see is drawn:
+The colour pass: MuJoCo draws the terrain, then the props are drawn lit the way MuJoCo lights a
+geom (its lights, fog and material left set up), and colour and depth are read together. The label
+pass then draws the same triangles through the same transform unlit in their class colours, passing
+only where the depth buffer holds their very depth: the fragments the colour image shows. Prop
+pixels take their geom's class; terrain pixels are back-projected with the depth into the world and
+read the class raster; pixels hitting nothing (or beyond the far plane) are sky. Without RGB
+(``rgb=False``), MuJoCo draws the terrain unlit and the label pass the props into the same depth
+buffer, giving labels and depth at once. With the sun's shadow pass on (``shadows="realtime"``),
+MuJoCo needs the props as shadow casters and draws them in the colour pass; the label pass then
+compares its depth with the colour pass's to within ``SAME_DEPTH`` (the same triangles through two
+transforms round differently).
+
+Under software GL the cost is triangles and draw calls, so only what the camera can see is drawn:
 geoms outside its frustum (widened for the shadows of trees) are left out, and each terrain tile is
 drawn at the coarsest level of detail whose vertical error projects to at most ``LOD_MAX_ERROR_PX``
-pixels; so is every ellipsoid prop (unit-sphere meshes of fewer facets scaled to it), and cylinders
-(tree trunks) are drawn as meshes of the built-in shape's surface in a fifth of its triangles. Labels
-stay exact for the image drawn: every pass draws the same levels and labels are read where the drawn
-surface is.
+pixels; every prop at the coarsest of its drawing meshes (``mjcf``) whose distance from the true
+surface projects to at most that. Labels stay exact for the image drawn: every pass draws the same
+levels and labels are read where the drawn surface is.
 """
 
 from __future__ import annotations
@@ -25,15 +33,24 @@ import numpy as np
 
 from offroad_sim.classes import SKY
 from offroad_sim.geometry import CameraSpec
-from offroad_sim.sim.gl import mujoco, shared_context
-from offroad_sim.sim.mjcf import GROUP_HIDDEN, GROUP_PROPS, GROUP_TERRAIN, GROUP_VEHICLE, TERRAIN, BuiltModel
+from offroad_sim.sim.gl import (
+    Lighting,
+    TriangleBuffer,
+    View,
+    draw_triangles,
+    mujoco,
+    reverse_z_in_use,
+    shared_context,
+)
+from offroad_sim.sim.mjcf import GROUP_HIDDEN, GROUP_PROPS, GROUP_TERRAIN, GROUP_VEHICLE, BuiltModel
 from offroad_sim.world.types import World, kinds_from_mask
 
 MIN_PIXEL_RADIUS = 0.5  # geoms whose bounding sphere projects smaller than this are left out [px]
 LOD_MAX_ERROR_PX = 0.5  # a tile's level of detail may move its surface by at most this on screen [px]
 SKY_BINS = 512  # resolution of the skybox colour table over the ray's world z in [-1, 1]
 SAME_DEPTH = 4.0 / (1 << 24)  # z-buffer values this close belong to the same surface (24-bit depth)
-_MESH_TYPE, _NO_GEOM = int(mujoco.mjtGeom.mjGEOM_MESH), int(mujoco.mjtGeom.mjGEOM_NONE)  # plain ints: fast
+PROP_MARK = 255  # blue channel of the label pass's props (MuJoCo's id colours of terrain tiles keep it 0)
+_MESH_TYPE = int(mujoco.mjtGeom.mjGEOM_MESH)  # a plain int: fast
 _GEOM_OBJ = int(mujoco.mjtObj.mjOBJ_GEOM)
 _FRONT_GROUPS = (GROUP_TERRAIN, GROUP_PROPS)  # not the ego vehicle
 _CHASE_GROUPS = (GROUP_TERRAIN, GROUP_PROPS, GROUP_VEHICLE)
@@ -97,9 +114,6 @@ class FrameRenderer:
         rays = camera.rays_camera * np.array([1.0, -1.0, -1.0])  # MuJoCo camera frame: y up, looks -z
         self._rays_flat = np.ascontiguousarray(rays.reshape(-1, 3).T)  # (3, H * W)
         self._ray_inv_norm = 1.0 / np.linalg.norm(self._rays_flat, axis=0)
-        self._class_lut = np.where(
-            built.geom_class == TERRAIN, 255, np.maximum(built.geom_class, SKY)
-        ).astype(np.uint8)
         # Static geoms: centres and bounding radii for culling; trees also get their shadow's disc.
         cull_ids = built.cullable
         self._cull_centres = model.geom_pos[cull_ids].copy()
@@ -113,7 +127,11 @@ class FrameRenderer:
         self._cull_grid = _Grid(self._cull_centres, self._cull_radii)
         self._shadow_grid = _Grid(self._shadow_centres, self._shadow_radii)
         self._sky_table: np.ndarray | None = None  # made on the first frame (see _make_sky_table)
-        self._prop_lod = _PropLods.of(built)
+        self._props, vertices = _PropMeshes.of(built)
+        self._prop_buffer = TriangleBuffer(*vertices)  # on the shared context, current now
+        # With the sun's shadow pass on, MuJoCo must draw the props (its shadow casters) itself.
+        self._props_cast_shadows = bool(model.vis.quality.shadowsize > 0 and model.light_castshadow.any())
+        self._reverse_z: bool | None = None  # MuJoCo's depth mapping, read after its first render
 
     def close(self) -> None:
         """Frees this renderer's MuJoCo render context (also done when garbage-collected); the
@@ -121,6 +139,7 @@ class FrameRenderer:
         if self._ctx is not None:
             self._ctx.make_current()
             self._con.free()
+            self._prop_buffer.free()
             self._ctx = None
 
     def _make_current(self) -> None:
@@ -159,10 +178,11 @@ class FrameRenderer:
         ok = self._built.tile_lod_error_m[tiles] * focal_px <= LOD_MAX_ERROR_PX * dist[:, None]
         return np.where(ok, np.arange(ok.shape[1]), 0).max(axis=1)
 
-    def _set_groups(self, pos: np.ndarray, rot: np.ndarray) -> None:
-        """Hides the geoms outside the frustum (when culling is on) in ``model.geom_group``. Only
-        the geoms of the grid cells within the frustum's reach are tested, so the cost does not
-        grow with the world."""
+    def _set_groups(self, pos: np.ndarray, rot: np.ndarray, *, props_in_scene: bool = True) -> np.ndarray:
+        """Hides the geoms outside the frustum (when culling is on) in ``model.geom_group``, and
+        every prop unless ``props_in_scene``; returns the rows (of ``_PropMeshes``) of the props
+        that are to be drawn. Only the geoms of the grid cells within the frustum's reach are
+        tested, so the cost does not grow with the world."""
         built = self._built
         groups = built.base_group.copy()
         if self._cull:
@@ -174,67 +194,62 @@ class FrameRenderer:
                 seen = np.concatenate([seen, self._shadow_index[near[shade]]])
             groups[built.cullable] = GROUP_HIDDEN
             groups[built.cullable[seen]] = built.base_group[built.cullable[seen]]
+        geoms = self._props.geom
+        rows = np.flatnonzero(groups[geoms] == GROUP_PROPS)
+        if not props_in_scene:
+            groups[geoms[rows]] = GROUP_HIDDEN
         self._model.geom_group[:] = groups
+        return rows
 
     def _scene_ids(self) -> np.ndarray:
-        """(ngeom, 3) per geom in the scene: the model geom id (-1 for what is no model geom, such
-        as decor), and the segmentation id, read once a frame (each field read is a Python call).
-        Column 0 is the id clipped to a valid index, for lookups masked by column 1 >= 0."""
+        """(ngeom, 2) per geom in the scene: the model geom id clipped to a valid index (for
+        lookups masked by column 1), and the id or -1 for what is no model geom (such as decor);
+        read once a frame (each field read is a Python call)."""
         scn = self._scene
         n = scn.ngeom
-        raw = np.fromiter((k for g in scn.geoms[:n] for k in (g.objtype, g.objid, g.segid)), np.int64, 3 * n)
-        raw = raw.reshape(n, 3)
+        raw = np.fromiter((k for g in scn.geoms[:n] for k in (g.objtype, g.objid)), np.int64, 2 * n)
+        raw = raw.reshape(n, 2)
         geom = np.where(raw[:, 0] == _GEOM_OBJ, raw[:, 1], -1)
-        return np.stack([np.clip(geom, 0, self._model.ngeom - 1), geom, raw[:, 2]], axis=1)
+        return np.stack([np.clip(geom, 0, self._model.ngeom - 1), geom], axis=1)
 
-    def _apply_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
-        """Points each terrain tile in the scene at its level-of-detail heightfield and draws each
-        prop at its level (when on); ``ids`` from ``_scene_ids``."""
+    def _apply_tile_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
+        """Points each terrain tile in the scene at its level-of-detail heightfield (when on);
+        ``ids`` from ``_scene_ids``."""
         if not self._lod:
             return
-        self._apply_prop_lod(pos, focal_px, ids)
-        at, tiles = self._scene_tiles(ids)
-        levels = self._tile_levels(pos, focal_px, tiles)
-        geoms, lods = self._scene.geoms, self._built.tile_lod
-        for i, tile, level in zip(at.tolist(), tiles.tolist(), levels.tolist(), strict=True):
-            if level:
-                geoms[i].dataid = int(lods[tile, level])
-
-    def _scene_tiles(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Scene indices of the terrain tiles in the scene and their tile indices (``ids`` from
-        ``_scene_ids``)."""
         tile = np.where(ids[:, 1] >= 0, self._built.tile_of_geom[ids[:, 0]], -1)
         at = np.flatnonzero(tile >= 0)
-        return at, tile[at]
+        levels = self._tile_levels(pos, focal_px, tile[at])
+        geoms, lods = self._scene.geoms, self._built.tile_lod
+        for i, t, level in zip(at.tolist(), tile[at].tolist(), levels.tolist(), strict=True):
+            if level:
+                geoms[i].dataid = int(lods[t, level])
 
-    def _apply_prop_lod(self, pos: np.ndarray, focal_px: float, ids: np.ndarray) -> None:
-        """Draws each ellipsoid and cylinder prop in the scene as the coarsest drawing-only unit
-        mesh whose distance from the true surface projects to at most ``LOD_MAX_ERROR_PX`` from
-        ``pos`` (from the nearest point of its bounding sphere), scaled to the geom in its frame.
-        Ellipsoids keep MuJoCo's built-in sphere when no mesh qualifies; cylinders are always
-        meshes (their finest is the built-in surface)."""
-        lod, scn = self._prop_lod, self._scene
-        geoms = scn.geoms[: scn.ngeom]
-        row = np.where(ids[:, 1] >= 0, lod.row[ids[:, 0]], -1)
+    def _prop_levels(self, pos: np.ndarray, focal_px: float, rows: np.ndarray) -> np.ndarray:
+        """Level of each prop of ``rows``: the coarsest mesh whose distance from the true surface
+        projects to at most ``LOD_MAX_ERROR_PX`` from ``pos`` (from the nearest point of its
+        bounding sphere); the finest when levels of detail are off."""
+        if not self._lod:
+            return np.zeros(len(rows), dtype=np.int64)
+        props = self._props
+        dist = np.linalg.norm(props.centre[rows] - pos, axis=1) - props.radius[rows]
+        passing = (props.error_m[rows] * (focal_px / LOD_MAX_ERROR_PX) <= dist[:, None]).sum(axis=1)
+        return np.maximum(passing - 1, 0)  # errors grow with the level: those that pass come first
+
+    def _swap_props(self, ids: np.ndarray, level_of_row: np.ndarray) -> None:
+        """Draws each prop in the scene as its mesh at its level (``level_of_row`` by row of
+        ``_PropMeshes``), scaled to the geom in its frame; ``ids`` from ``_scene_ids``."""
+        props = self._props
+        row = np.where(ids[:, 1] >= 0, props.row[ids[:, 0]], -1)
         at = np.flatnonzero(row >= 0)
         row = row[at]
-        dist = np.linalg.norm(lod.centre[row] - pos, axis=1) - lod.radius[row]
-        level = (lod.error_m[row] * (focal_px / LOD_MAX_ERROR_PX) <= dist[:, None]).sum(axis=1) - 1
-        dataid = lod.dataid[row, np.maximum(level, 0)]
-        swap = dataid >= 0
-        for i, d, r in zip(at[swap].tolist(), dataid[swap].tolist(), row[swap].tolist(), strict=True):
+        dataid = 2 * props.mesh[row, level_of_row[row]]  # a mesh's display list (2 id + 1: its hull)
+        geoms = self._scene.geoms
+        for i, d, r in zip(at.tolist(), dataid.tolist(), row.tolist(), strict=True):
             g = geoms[i]
             g.type = _MESH_TYPE
             g.dataid = d
-            g.mat[:] = lod.mat[r]
-
-    def _drop_terrain(self, ids: np.ndarray) -> None:
-        """Turns the scene's terrain tiles into geoms that draw nothing, leaving the props (as a
-        scene of the props group alone would give them, with this frame's levels of detail) for
-        the label pass, without building that scene again."""
-        geoms = self._scene.geoms
-        for i in self._scene_tiles(ids)[0].tolist():
-            geoms[i].type = _NO_GEOM
+            g.mat[:] = props.mat32[r]
 
     def _update_scene(self, data: mujoco.MjData, opt: mujoco.MjvOption) -> mujoco.MjvScene:
         mujoco.mjv_updateScene(
@@ -242,8 +257,11 @@ class FrameRenderer:
         )
         return self._scene
 
-    def _colour(self, viewport: mujoco.MjrRect, zbuf: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """Renders the scene in colour; returns (H, W, 3) uint8 RGB and reads the z-buffer into ``zbuf``.
+    def _colour(
+        self, viewport: mujoco.MjrRect, zbuf: np.ndarray, rot: np.ndarray, props: np.ndarray | None
+    ) -> np.ndarray:
+        """Renders the scene in colour, then the props' triangles ``props`` (lit, as MuJoCo lights
+        them) when given; returns (H, W, 3) uint8 RGB and reads the z-buffer into ``zbuf``.
 
         MuJoCo draws its skybox as a sphere inside the far plane, which would hide terrain beyond
         it (and costs a full-screen pass), so the scene is drawn without it and pixels that hit
@@ -256,6 +274,9 @@ class FrameRenderer:
             mujoco.mjr_render(viewport, scn, self._con)
         finally:
             scn.flags[sky_flag] = 1
+        if props is not None:
+            lighting = Lighting(lights=scn.nlight, fog=bool(scn.flags[mujoco.mjtRndFlag.mjRND_FOG]))
+            draw_triangles(self._prop_buffer, props, self._view(viewport), lighting=lighting)
         mujoco.mjr_readPixels(self._rgb, zbuf, viewport, self._con)
         empty = np.flatnonzero(np.flipud(zbuf).reshape(-1) >= 1.0)
         image = np.flipud(self._rgb).copy()
@@ -302,9 +323,8 @@ class FrameRenderer:
         )
         return np.rint(table).astype(np.uint8)
 
-    def _segment(self, viewport: mujoco.MjrRect, zbuf: np.ndarray | None, ids: np.ndarray) -> np.ndarray:
-        """Renders the scene's segmentation pass; returns (H, W) uint8 label per pixel (SKY where
-        nothing, 255 where terrain) and reads the pass's z-buffer into ``zbuf`` if given."""
+    def _terrain_pass(self, viewport: mujoco.MjrRect) -> None:
+        """Draws the scene (the terrain tiles alone) unlit in id colours, for its depth."""
         scn = self._scene
         flags = mujoco.mjtRndFlag
         saved = {
@@ -315,17 +335,48 @@ class FrameRenderer:
         scn.flags[flags.mjRND_IDCOLOR] = 1
         scn.flags[flags.mjRND_SHADOW] = 0
         scn.flags[flags.mjRND_SKYBOX] = 0
-        mujoco.mjr_render(viewport, scn, self._con)
+        try:
+            mujoco.mjr_render(viewport, scn, self._con)
+        finally:
+            for f, v in saved.items():
+                scn.flags[f] = v
+
+    def _view(self, viewport: mujoco.MjrRect) -> View:
+        """The scene's camera as MuJoCo's renderer sets it up, for drawing outside it; binds the
+        offscreen framebuffer (draw and read) as ``mjr_setBuffer`` does."""
+        if self._reverse_z is None:
+            self._reverse_z = reverse_z_in_use()  # MuJoCo has rendered on this context by now
+        cam = mujoco.mjv_averageCamera(self._scene.camera[0], self._scene.camera[1])
+        half = 0.5 * viewport.width / viewport.height * (cam.frustum_top - cam.frustum_bottom)
+        frustum = (
+            cam.frustum_center - half,
+            cam.frustum_center + half,
+            cam.frustum_bottom,
+            cam.frustum_top,
+            cam.frustum_near,
+            cam.frustum_far,
+        )
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        return View((viewport.width, viewport.height), frustum, _look_at(cam), self._reverse_z)
+
+    def _label_pass(
+        self,
+        viewport: mujoco.MjrRect,
+        props: np.ndarray,
+        zbuf: np.ndarray | None,
+        *,
+        clear: bool = False,
+        depth_equal: bool = False,
+    ) -> np.ndarray:
+        """Draws the props' triangles ``props`` unlit in their label colours (see ``draw_triangles`` for ``clear`` and
+        ``depth_equal``) and reads the pass back; returns (H, W) uint8 class of the prop drawn at
+        each pixel (SKY where none) and reads the depth into ``zbuf`` if given."""
+        view = self._view(viewport)
+        wipe = "all" if clear else "colour" if depth_equal else "none"  # depth_equal: the depth stays
+        draw_triangles(self._prop_buffer, props, view, clear=wipe, depth_equal=depth_equal)
         mujoco.mjr_readPixels(self._seg, zbuf, viewport, self._con)
-        for f, v in saved.items():
-            scn.flags[f] = v
-        seg = np.flipud(self._seg).astype(np.int32)
-        segid = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)  # scene geom index + 1; 0 = nothing
-        n = scn.ngeom
-        geom = (ids[:, 1] >= 0) & (ids[:, 2] >= 0)
-        lut = np.full(n + 1, SKY, dtype=np.uint8)
-        lut[ids[geom, 2] + 1] = self._class_lut[ids[geom, 0]]
-        return lut[np.minimum(segid, n)]
+        seg = np.flipud(self._seg)
+        return np.where(seg[..., 2] == PROP_MARK, seg[..., 0], SKY)
 
     def render_front(
         self, data: mujoco.MjData, *, rgb: bool = True, depth: bool = True, labels: bool = True
@@ -339,28 +390,40 @@ class FrameRenderer:
             self._sky_table = self._make_sky_table(data)
         cam_id = self._built.front_camera
         pos, rot = data.cam_xpos[cam_id].copy(), data.cam_xmat[cam_id].reshape(3, 3).copy()
-        self._set_groups(pos, rot)
+        # MuJoCo draws the props only where its shadow pass needs them as casters.
+        mujoco_props = rgb and self._props_cast_shadows
+        rows = self._set_groups(pos, rot, props_in_scene=mujoco_props)
+        levels = self._prop_levels(pos, self._camera.focal_px, rows)
+        props = self._props.triangles(rows, levels)
         self._cam.fixedcamid = cam_id
         viewport = mujoco.MjrRect(0, 0, self._camera.width, self._camera.height)
         want_depth = depth or labels
         try:
             self._update_scene(data, self._opt_front)
             ids = self._scene_ids()
-            self._apply_lod(pos, self._camera.focal_px, ids)
+            self._apply_tile_lod(pos, self._camera.focal_px, ids)
             image = out = None
             if rgb:
-                image = self._colour(viewport, self._zbuf, rot)
+                if mujoco_props:
+                    level_of_row = np.zeros(len(self._props.geom), dtype=np.int64)
+                    level_of_row[rows] = levels
+                    self._swap_props(ids, level_of_row)
+                image = self._colour(viewport, self._zbuf, rot, None if mujoco_props else props)
+                if labels and mujoco_props:
+                    # The same triangles through another transform: the nearest within rounding.
+                    seg = self._label_pass(viewport, props, self._zseg, clear=True)
+                    nearest = np.flipud(self._zseg <= self._zbuf + SAME_DEPTH) & (seg != SKY)
+                    out = np.where(nearest, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
+                elif labels:  # the very fragments the colour pass kept
+                    seg = self._label_pass(viewport, props, None, depth_equal=True)
+                    out = np.where(seg != SKY, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
+            else:  # labels and depth in one go: terrain by MuJoCo, props by the label pass
+                self._terrain_pass(viewport)
+                seg = self._label_pass(viewport, props, self._zbuf)
                 if labels:
-                    self._drop_terrain(ids)  # the same scene, props alone
-                    props = self._segment(viewport, self._zseg, ids)
-                    # A prop pixel shows that prop only where it is the nearest surface drawn.
-                    nearest = np.flipud(self._zseg <= self._zbuf + SAME_DEPTH) & (props != SKY)
-                    out = np.where(nearest, props, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
-                    out = out.astype(np.uint8)
-            elif labels:
-                out = self._segment(viewport, self._zbuf, ids)
-            else:  # depth alone
-                self._segment(viewport, self._zbuf, ids)
+                    out = np.where(seg != SKY, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
+            if out is not None:
+                out = out.astype(np.uint8)
         finally:
             self._model.geom_group[:] = self._built.base_group
         if not want_depth:
@@ -385,7 +448,13 @@ class FrameRenderer:
         self._cam.fixedcamid = cam_id
         focal = (height / 2) / math.tan(math.radians(self._model.cam_fovy[cam_id]) / 2)
         self._update_scene(data, self._opt_chase)
-        self._apply_lod(data.cam_xpos[cam_id].copy(), focal, self._scene_ids())
+        pos, ids = data.cam_xpos[cam_id].copy(), self._scene_ids()
+        self._apply_tile_lod(pos, focal, ids)
+        rows = self._props.row[ids[ids[:, 1] >= 0, 0]]
+        rows = rows[rows >= 0]
+        level_of_row = np.zeros(len(self._props.geom), dtype=np.int64)
+        level_of_row[rows] = self._prop_levels(pos, focal, rows)
+        self._swap_props(ids, level_of_row)
         viewport = mujoco.MjrRect(0, 0, width, height)
         mujoco.mjr_render(viewport, self._scene, self._con)
         out = np.zeros((height, width, 3), dtype=np.uint8)
@@ -430,47 +499,134 @@ class _Grid:
 
 
 @dataclass(frozen=True)
-class _PropLods:
-    """The static props with drawing-only meshes, one row each, for ``_apply_prop_lod``.
+class _PropMeshes:
+    """Every prop geom with its drawing meshes, one row each: for the levels of detail and for
+    drawing the props outside MuJoCo's renderer from one buffer of every prop at every level.
 
     Attributes:
-        row: (ngeom,) each geom's row, -1 for geoms without such meshes.
+        geom: (n,) geom id of each row; row: (ngeom,) each geom's row, -1 for geoms not props.
         centre: (n, 3) bounding-sphere centres [m]; radius: (n,) bounding radii [m].
-        error_m: (n, levels) largest distance of each level from the geom's true surface [m].
-        dataid: (n, levels) display list of each level (a mesh's is twice its id; 2 id + 1 is
-            its convex hull), -1: MuJoCo's built-in shape, -2: no such level.
-        mat: (n, 3, 3) rotation times the unit mesh's scale (columns: the scaled axes), as
+        error_m: (n, levels) largest distance of each level from the geom's true surface [m]
+            (inf where there is no such level).
+        mesh: (n, levels) mesh id of each level, -1 where none.
+        mat32: (n, 3, 3) float32 rotation times the mesh's scale (columns: the scaled axes), as
             ``mjvGeom.mat`` takes it.
+        face: (M, 3) uint32 triangles of the buffer's vertices (``vertices``), each prop and level
+            a block of them; face_start, face_count: (n, levels) where each block starts, its size.
     """
 
+    geom: np.ndarray
     row: np.ndarray
     centre: np.ndarray
     radius: np.ndarray
     error_m: np.ndarray
-    dataid: np.ndarray
-    mat: np.ndarray
+    mesh: np.ndarray
+    mat32: np.ndarray
+    face: np.ndarray
+    face_start: np.ndarray
+    face_count: np.ndarray
 
     @classmethod
-    def of(cls, built: BuiltModel) -> _PropLods:
+    def of(cls, built: BuiltModel) -> tuple[_PropMeshes, tuple[np.ndarray, ...]]:
+        """The props of ``built`` and the vertices of every prop at every level for a
+        ``TriangleBuffer``: world positions and normals as MuJoCo draws them (the scene's float32
+        frame and position applied to its mesh vertices; normals through the inverse scale),
+        8-bit colours and label colours (class, 0, PROP_MARK, 255)."""
         model = built.model
-        ids = np.flatnonzero(built.prop_lod_kind >= 0)
-        kind = built.prop_lod_kind[ids]
-        scale = built.prop_lod_scale[ids]
-        extent = np.where(kind == 0, scale.max(axis=1), scale[:, 0])  # ellipsoid: any axis; cylinder: radial
+        ids = np.flatnonzero(built.prop_lod_mesh[:, 0] >= 0)
+        classes = built.geom_class[ids]
+        if len(ids) and (classes.min() <= SKY or classes.max() >= PROP_MARK):
+            raise ValueError(
+                f"prop classes must lie in {SKY + 1}..{PROP_MARK - 1}, got {sorted(set(classes))}"
+            )
         rot = np.zeros((len(ids), 9))
         for k, quat in enumerate(model.geom_quat[ids]):  # static world-body geoms: their own frame
             mujoco.mju_quat2Mat(rot[k], quat)
+        rot = rot.reshape(-1, 3, 3)
+        scale = built.prop_lod_scale[ids]
+        mat32 = (rot * scale[:, None, :]).astype(np.float32)
+        normal_mat = rot / scale[:, None, :]
+        pos32 = model.geom_pos[ids].astype(np.float32)  # as mjv_updateScene stores it
+        rgba = np.rint(model.geom_rgba[ids] * 255).astype(np.uint8)  # mjcf keeps them 8-bit
+        code = np.zeros((len(ids), 4), dtype=np.uint8)
+        code[:, 0], code[:, 2], code[:, 3] = classes, PROP_MARK, 255
+        mesh = built.prop_lod_mesh[ids]
+        face_start = np.zeros(mesh.shape, dtype=np.int64)
+        face_count = np.zeros(mesh.shape, dtype=np.int64)
+        blocks: list[list[np.ndarray]] = [[], [], [], [], []]  # vert, normal, rgba, code, face
+        nvert = nface = 0
+        for mid in np.unique(mesh[mesh >= 0]).tolist():
+            r, level = np.nonzero(mesh == mid)
+            vadr, k = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+            nadr, fadr, f = model.mesh_normaladr[mid], model.mesh_faceadr[mid], model.mesh_facenum[mid]
+            face = model.mesh_face[fadr : fadr + f]
+            if not np.array_equal(model.mesh_facenormal[fadr : fadr + f], face):
+                raise RuntimeError(f"mesh {mid}: normals not one per vertex, as mjcf makes the prop meshes")
+            unit = model.mesh_vert[vadr : vadr + k].astype(np.float64)
+            unit_normal = model.mesh_normal[nadr : nadr + k].astype(np.float64)
+            world = np.einsum("gij,kj->gki", mat32[r].astype(np.float64), unit) + pos32[r, None, :]
+            blocks[0].append(world.reshape(-1, 3))
+            blocks[1].append(np.einsum("gij,kj->gki", normal_mat[r], unit_normal).reshape(-1, 3))
+            blocks[2].append(np.repeat(rgba[r], k, axis=0))
+            blocks[3].append(np.repeat(code[r], k, axis=0))
+            blocks[4].append((face[None] + (nvert + k * np.arange(len(r)))[:, None, None]).reshape(-1, 3))
+            face_start[r, level] = nface + f * np.arange(len(r))
+            face_count[r, level] = f
+            nvert += k * len(r)
+            nface += f * len(r)
+        widths = (3, 3, 4, 4, 3)
+        kinds = (np.float32, np.float32, np.uint8, np.uint8, np.uint32)
+        vert, normal, colour, label, face = (
+            np.concatenate(b).astype(t) if b else np.zeros((0, w), t)
+            for b, w, t in zip(blocks, widths, kinds, strict=True)
+        )
         row = np.full(model.ngeom, -1, dtype=np.int64)
         row[ids] = np.arange(len(ids))
-        mesh = built.prop_lod_mesh[kind]
-        return cls(
+        props = cls(
+            geom=ids,
             row=row,
             centre=model.geom_pos[ids].copy(),
             radius=model.geom_rbound[ids].copy(),
-            error_m=built.prop_lod_error[kind] * extent[:, None],
-            dataid=np.where(mesh >= 0, 2 * mesh, mesh),
-            mat=(rot.reshape(-1, 3, 3) * scale[:, None, :]).astype(np.float32),
+            error_m=built.prop_lod_error_m[ids],
+            mesh=mesh,
+            mat32=mat32,
+            face=face,
+            face_start=face_start,
+            face_count=face_count,
         )
+        return props, (vert, normal, colour, label)
+
+    def triangles(self, rows: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        """(m, 3) uint32 triangles of the buffer that draw the props of ``rows`` at ``levels``."""
+        start, count = self.face_start[rows, levels], self.face_count[rows, levels]
+        ends = np.cumsum(count)
+        index = np.repeat(start - ends + count, count) + np.arange(int(ends[-1]) if len(ends) else 0)
+        return self.face[index]
+
+
+def _look_at(cam: mujoco.MjvGLCamera) -> np.ndarray:
+    """(16,) float32 column-major world-to-camera matrix of an OpenGL camera, as MuJoCo's renderer
+    computes it (its ``mjr_lookAt``)."""
+    f = [float(v) for v in cam.forward]
+    up = [float(v) for v in cam.up]
+    eye = [float(v) for v in cam.pos]
+
+    def unit(v: list[float]) -> list[float]:
+        n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        return [v[0] / n, v[1] / n, v[2] / n]
+
+    def cross(a: list[float], b: list[float]) -> list[float]:
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+    f = unit(f)
+    s = unit(cross(f, up))
+    u = unit(cross(s, f))
+    dot = lambda a, b: a[0] * b[0] + a[1] * b[1] + a[2] * b[2]  # noqa: E731
+    return np.array(
+        [s[0], u[0], -f[0], 0.0, s[1], u[1], -f[1], 0.0, s[2], u[2], -f[2], 0.0]
+        + [-dot(s, eye), -dot(u, eye), dot(f, eye), 1.0],
+        dtype=np.float32,
+    )
 
 
 def _shadow_discs(built: BuiltModel, world: World) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

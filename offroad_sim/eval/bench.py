@@ -302,6 +302,7 @@ def ppo_env_steps_per_s(
         model = PPO(
             "CnnPolicy", venv, policy_kwargs=policy_kwargs(), seed=0, verbose=0, device="cpu", **config
         )
+        model.set_logger(_silent_logger())
         model.learn(n_steps * n_envs)  # warm-up: worker start, first resets, first update
         t0 = time.perf_counter()
         model.learn(timesteps, reset_num_timesteps=False)
@@ -319,6 +320,14 @@ def ppo_env_steps_per_s(
         "wall_s": wall,
         "env_steps_per_s": timesteps / wall,
     }
+
+
+def _silent_logger():
+    """An SB3 logger that writes nothing (without one, every ``learn`` leaves an empty SB3-<time>
+    folder in the temp directory)."""
+    from stable_baselines3.common.logger import Logger
+
+    return Logger(None, [])
 
 
 def policy_training_env_steps_per_s(
@@ -342,6 +351,7 @@ def policy_training_env_steps_per_s(
         try:
             model = new_model(cfg, venv)
             model.tensorboard_log = None
+            model.set_logger(_silent_logger())
             model.learn(model.n_steps * cfg.n_envs)  # warm-up: worker start, first worlds, first update
             t0 = time.perf_counter()
             model.learn(timesteps, reset_num_timesteps=False)

@@ -47,6 +47,7 @@ def _cmd_drive(args: argparse.Namespace) -> int:
         hazard_memory_frames=args.hazard_memory,
         policy=args.policy,
         shield=args.shield,
+        hazard_needs_rise=args.hazard_needs_rise,
     )
     outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
     print(
@@ -94,6 +95,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         hazard_memory_frames=args.hazard_memory,
         policy=args.policy,
         shield=args.shield,
+        hazard_needs_rise=args.hazard_needs_rise,
     )
     print(json.dumps(result["summary"], indent=2))
     return 0
@@ -122,7 +124,7 @@ def _cmd_regress(args: argparse.Namespace) -> int:
     raw = {"name": args.stack_name or default_name, "perception": args.perception,
            "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
            "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
-           "shield": args.shield}  # fmt: skip
+           "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
@@ -388,6 +390,12 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FRAMES",
         help="pilot: brake for a hazard once it was seen in this many views, kept on the ground by "
         "dead reckoning (default 3; 0: no memory, brake on each frame's hazard test)",
+    )
+    p.add_argument(
+        "--hazard-needs-rise",
+        action="store_true",
+        help="pilot: a predicted hazard brakes only where depth shows it rising from the ground, so flat "
+        "look-alikes (shadows, mud, puddles taken for obstacles) never do (default: off)",
     )
 
 

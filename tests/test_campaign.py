@@ -56,6 +56,7 @@ def _results(run: Path) -> list[dict]:
         ({"stacks": [{"name": "a"}, {"name": "a"}]}, "stacks"),
         ({"stacks": [{"name": "a", "perception": "/no/such/folder"}]}, "stacks[0].perception"),
         ({"stacks": [{"name": "a", "hazard_memory": -1}]}, "stacks[0].hazard_memory"),
+        ({"stacks": [{"name": "a", "hazard_needs_rise": "yes"}]}, "stacks[0].hazard_needs_rise"),
         ({"stacks": [{"name": "a", "hazard_min_confidence": 2}]}, "stacks[0].hazard_min_confidence"),
         ({"max_steps": 0}, "max_steps"),
     ],
@@ -74,6 +75,12 @@ def test_stack_key_hashes_settings_not_the_name():
     renamed = campaign_from_dict({**TINY, "stacks": [{**TINY["stacks"][0], "name": "other"}]}).stacks[0]
     assert renamed.key == a.key
     assert len(spec.jobs()) == 4
+    # A setting added later leaves the key of every stack without it as it was (runs on disk resume).
+    assert "hazard_needs_rise" not in a.settings()
+    rising = campaign_from_dict(
+        {**TINY, "stacks": [{**TINY["stacks"][0], "hazard_needs_rise": True}]}
+    ).stacks[0]
+    assert rising.hazard_needs_rise and rising.settings()["hazard_needs_rise"] is True and rising.key != a.key
 
 
 def test_statistics_against_hand_computed_values():

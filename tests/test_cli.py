@@ -103,6 +103,18 @@ def test_the_hazard_confidence_gate_reaches_the_pilot_and_is_checked(tmp_path, c
     assert "--hazard-min-confidence" in err and "[0, 1]" in err
 
 
+def test_hazard_needs_rise_reaches_the_pilot(tmp_path):
+    from offroad_sim.eval.episode import make_driver
+
+    args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
+    for flag, on in (([], False), (["--hazard-needs-rise"], True)):
+        out = tmp_path / f"r{on}"
+        assert main([*args, "--out", str(out), *flag]) == 0
+        assert json.loads((out / "score.json").read_text())["hazard_needs_rise"] is on
+    assert make_driver("oracle", hazard_needs_rise=True).config.hazard_needs_rise
+    assert not make_driver("oracle").config.hazard_needs_rise
+
+
 def test_the_hazard_memory_reaches_the_pilot_and_is_checked(tmp_path, capsys):
     args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
     for flag, frames in ((["--hazard-memory", "0"], 0), ([], 3), (["--hazard-memory", "5"], 5)):

@@ -365,6 +365,35 @@ def test_a_trail_coloured_rock_face_is_a_hazard_with_depth():
     assert seen.detected and seen.grid.raised.sum() == 0
 
 
+def test_with_hazard_needs_rise_a_flat_obstacle_label_brakes_for_nothing():
+    """A shadow the segmenter took for an obstacle lies flat on the ground: with the gate only the
+    pixels that rise count, so it does not brake, and a real face (labelled obstacle or trail) does."""
+    rising = TraversabilityConfig(hazard_needs_rise=True)
+    ground = ray_cast(CAMERA, wall_x_m=50.0, wall_h_m=0.0)
+    points = CAMERA.backproject(ground)
+    patch = (np.abs(points[..., 0] - 4.5) < 0.6) & (np.abs(points[..., 1]) < 0.5) & (ground < 1000.0)
+    shadow = np.where(patch, OBSTACLE, _trail_labels(ground)).astype(np.uint8)
+    assert near_field_hazard(shadow, CAMERA, depth=ground).detected  # without the gate it brakes
+    gated = near_field_hazard(shadow, CAMERA, depth=ground, config=rising)
+    assert not gated.detected and gated.grid.non_traversable.sum() == 0
+    # The same labels without depth: the gate cannot apply, the label decides.
+    assert near_field_hazard(shadow, CAMERA, config=rising).detected
+
+    rock = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.3)
+    rock_points = CAMERA.backproject(rock)
+    face = (np.abs(rock_points[..., 0] - 4.5) < 1e-3) & (rock_points[..., 2] > 1e-3)
+    labelled = np.where(face, OBSTACLE, _trail_labels(rock)).astype(np.uint8)
+    plain, gated = (
+        near_field_hazard(labelled, CAMERA, depth=rock, config=c) for c in (TraversabilityConfig(), rising)
+    )
+    assert gated.detected and gated.distance_m == pytest.approx(plain.distance_m, abs=0.25)
+    assert 0 < gated.grid.non_traversable.sum() <= plain.grid.non_traversable.sum()
+    assert gated.grid.raised.sum() == 0  # the face counts as labelled, not as an added rise
+    assert near_field_hazard(_trail_labels(rock), CAMERA, depth=rock, config=rising).detected
+    with pytest.raises(ValueError, match="hazard_needs_rise"):
+        TraversabilityConfig(hazard_needs_rise=True, obstacle_min_rise_m=0.0)
+
+
 def test_a_low_step_a_steep_grade_and_other_labels_do_not_rise():
     points = lambda depth: CAMERA.backproject(depth)  # noqa: E731
     kerb = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.06)  # lower than obstacle_min_rise_m

@@ -49,19 +49,26 @@ def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
     return segmenter_for(perception, lambda: env.unwrapped.frame.labels)
 
 
-def pilot_config(hazard_min_confidence: float | None = None) -> TraversabilityConfig:
-    """The pilot's traversability settings, with the hazard confidence gate replaced if given.
+def pilot_config(
+    hazard_min_confidence: float | None = None, *, hazard_needs_rise: bool = False
+) -> TraversabilityConfig:
+    """The pilot's traversability settings, with the hazard confidence gate replaced if given and,
+    with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
+    (``TraversabilityConfig.hazard_needs_rise``).
 
     Raises:
         InputError: a gate outside [0, 1].
     """
-    if hazard_min_confidence is None:
-        return DEFAULT_CONFIG
-    if not 0.0 <= hazard_min_confidence <= 1.0:
-        raise InputError(
-            f"--hazard-min-confidence: expected a number in [0, 1], got {hazard_min_confidence!r}"
-        )
-    return dataclasses.replace(DEFAULT_CONFIG, hazard_min_confidence=float(hazard_min_confidence))
+    config = DEFAULT_CONFIG
+    if hazard_min_confidence is not None:
+        if not 0.0 <= hazard_min_confidence <= 1.0:
+            raise InputError(
+                f"--hazard-min-confidence: expected a number in [0, 1], got {hazard_min_confidence!r}"
+            )
+        config = dataclasses.replace(config, hazard_min_confidence=float(hazard_min_confidence))
+    if hazard_needs_rise:
+        config = dataclasses.replace(config, hazard_needs_rise=True)
+    return config
 
 
 def hazard_memory_config(frames: int | None = None) -> HazardMemoryConfig | None:
@@ -89,6 +96,7 @@ def pilot_settings(config: TraversabilityConfig, memory: HazardMemoryConfig | No
     return {
         "hazard_min_confidence": config.hazard_min_confidence,
         "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
+        "hazard_needs_rise": config.hazard_needs_rise,
     }
 
 
@@ -350,6 +358,7 @@ def make_driver(
     shield: bool = False,
     hazard_min_confidence: float | None = None,
     hazard_memory_frames: int | None = None,
+    hazard_needs_rise: bool = False,
 ) -> Driver:
     """The pilot on ``perception``, or with ``policy`` (a folder or ``default``) that policy on it,
     optionally with the braking shield (whose hazard test takes the pilot's settings).
@@ -357,7 +366,7 @@ def make_driver(
     Raises:
         InputError: ``shield`` without a policy, a bad pilot setting or policy folder.
     """
-    config = pilot_config(hazard_min_confidence)
+    config = pilot_config(hazard_min_confidence, hazard_needs_rise=hazard_needs_rise)
     memory = hazard_memory_config(hazard_memory_frames)
     if policy is None:
         if shield:
@@ -418,6 +427,7 @@ def run_episode(
     policy: str | None = None,
     shield: bool = False,
     driver: Driver | None = None,
+    hazard_needs_rise: bool = False,
 ) -> EpisodeRecord:
     """Drives one episode (through :func:`run_driver`) and returns its record.
 
@@ -426,11 +436,14 @@ def run_episode(
     (``TraversabilityConfig.hazard_min_confidence``; 0 counts every predicted hazard pixel).
     ``hazard_memory_frames`` sets the views a hazard needs before the pilot brakes for it
     (``HazardMemoryConfig.confirm_frames``; 0: no memory, the per-frame hazard test).
+    ``hazard_needs_rise``: see :func:`pilot_config`.
     """
-    settings = pilot_settings(pilot_config(hazard_min_confidence), hazard_memory_config(hazard_memory_frames))
+    config = pilot_config(hazard_min_confidence, hazard_needs_rise=hazard_needs_rise)
+    settings = pilot_settings(config, hazard_memory_config(hazard_memory_frames))
     if driver is None:
         driver = make_driver(perception, policy=policy, shield=shield, hazard_min_confidence=hazard_min_confidence,
-                             hazard_memory_frames=hazard_memory_frames)  # fmt: skip
+                             hazard_memory_frames=hazard_memory_frames,
+                             hazard_needs_rise=hazard_needs_rise)  # fmt: skip
     env = gym.make(
         ENV_ID,
         scenario=scenario,
@@ -503,6 +516,7 @@ def drive(
     hazard_memory_frames: int | None = None,
     policy: str | None = None,
     shield: bool = False,
+    hazard_needs_rise: bool = False,
 ) -> dict[str, Any]:
     """Drives one episode (the pilot, or ``policy`` with or without the ``shield``) and writes
     ``score.json``, ``trajectory.png`` and ``drive.mp4`` (or .gif)."""
@@ -520,6 +534,7 @@ def drive(
         hazard_memory_frames=hazard_memory_frames,
         policy=policy,
         shield=shield,
+        hazard_needs_rise=hazard_needs_rise,
     )
     world = generate_world(scenario, seed)
     s = rec.score

@@ -29,18 +29,20 @@ def run_campaign(
     hazard_memory_frames: int | None = None,
     policy: str | None = None,
     shield: bool = False,
+    hazard_needs_rise: bool = False,
 ) -> dict[str, Any]:
     """Drives every seed (in this process) and returns ``{"summary", "episodes"}``; JSON to ``out``.
 
-    ``hazard_min_confidence``, ``hazard_memory_frames``, ``policy``, ``shield``: see
+    ``hazard_min_confidence``, ``hazard_memory_frames``, ``policy``, ``shield``, ``hazard_needs_rise``: see
     :func:`offroad_sim.eval.episode.run_episode`.
     """
     seeds = list(seeds)
     # Checked before the first drive; one driver (its segmenter, its policy) for every episode.
-    settings = pilot_settings(pilot_config(hazard_min_confidence), hazard_memory_config(hazard_memory_frames))
+    config = pilot_config(hazard_min_confidence, hazard_needs_rise=hazard_needs_rise)
+    settings = pilot_settings(config, hazard_memory_config(hazard_memory_frames))
     settings.update(policy=policy, shield=shield)
     driver = make_driver(perception, policy=policy, shield=shield, hazard_min_confidence=hazard_min_confidence,
-                         hazard_memory_frames=hazard_memory_frames)  # fmt: skip
+                         hazard_memory_frames=hazard_memory_frames, hazard_needs_rise=hazard_needs_rise)  # fmt: skip
     scores = []
     for seed in tqdm(seeds, desc=f"{scenario} ({driver.name})", unit="episode"):
         rec = run_episode(
@@ -53,6 +55,7 @@ def run_campaign(
             policy=policy,
             shield=shield,
             driver=driver,
+            hazard_needs_rise=hazard_needs_rise,
         )
         scores.append({k: v for k, v in rec.score.items() if k != "events"} | {"events": rec.events})
     result = {

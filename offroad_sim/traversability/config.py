@@ -49,6 +49,11 @@ class TraversabilityConfig:
         obstacle_min_slope: the rise over horizontal run that makes such a pair an obstacle face
             (1 = 45 deg; trail grades, also seen from a vehicle on the opposite grade, stay under 0.5).
         obstacle_max_rows: how many image rows below a pixel the test looks for the foot of its face.
+        hazard_needs_rise: with depth, a pixel labelled non-traversable counts only when it rises
+            from the ground by the same test (``obstacle_min_rise_m``, slope and rows): flat
+            look-alikes the segmenter takes for obstacles (shadows, mud, puddles) then never brake,
+            and the depth test has the last word on every hazard. Off by default; needs
+            ``obstacle_min_rise_m`` > 0. Without depth it has no effect.
         corridor: the stopping corridor tested for hazards.
     """
 
@@ -72,6 +77,7 @@ class TraversabilityConfig:
     obstacle_min_rise_m: float = 0.1
     obstacle_min_slope: float = 1.0
     obstacle_max_rows: int = 6
+    hazard_needs_rise: bool = False
     corridor: StoppingCorridor = CORRIDOR
 
     def __post_init__(self) -> None:
@@ -92,6 +98,8 @@ class TraversabilityConfig:
                 "obstacle_min_rise_m must be >= 0, obstacle_min_slope > 0 and obstacle_max_rows >= 1, got "
                 f"{self.obstacle_min_rise_m}, {self.obstacle_min_slope}, {self.obstacle_max_rows}"
             )
+        if self.hazard_needs_rise and self.obstacle_min_rise_m <= 0.0:
+            raise ValueError("hazard_needs_rise needs the rise test: obstacle_min_rise_m must be > 0")
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
 

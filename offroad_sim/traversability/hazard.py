@@ -92,6 +92,9 @@ def _pixel_geometry(camera: CameraSpec) -> tuple[np.ndarray, ...]:
     return arrays
 
 
+_TRAIL_OR_BLOCKED_LUT = TRAIL_LUT | NON_TRAVERSABLE_LUT
+
+
 def clustered_cells(hits: np.ndarray, config: TraversabilityConfig = DEFAULT_CONFIG) -> np.ndarray:
     """(nx, ny) bool: cells with a hit whose neighbourhood (``hazard_cluster_cells``) holds at least
     ``min_hazard_hits`` hits, from (nx, ny) counts of non-traversable pixels per cell."""
@@ -118,9 +121,15 @@ def hazard_pixels(labels: np.ndarray, config: TraversabilityConfig = DEFAULT_CON
 
 
 def raised_pixels(
-    labels: np.ndarray, points: np.ndarray, valid: np.ndarray, config: TraversabilityConfig = DEFAULT_CONFIG
+    labels: np.ndarray,
+    points: np.ndarray,
+    valid: np.ndarray,
+    config: TraversabilityConfig = DEFAULT_CONFIG,
+    *,
+    lut: np.ndarray = TRAIL_LUT,
 ) -> np.ndarray:
-    """H x W bool: trail-labelled pixels on the face of something that rises from the ground.
+    """H x W bool: pixels of the classes in ``lut`` (default: trail) on the face of something that
+    rises from the ground.
 
     A pixel is raised when, for some k in 1..``obstacle_max_rows``, its point stands at least
     ``obstacle_min_rise_m`` over the point of the pixel k rows below it and the rise exceeds
@@ -134,12 +143,13 @@ def raised_pixels(
         points: H x W x 3 points (x forward, y left, z up) in the vehicle frame [m].
         valid: H x W bool, pixels whose point is known.
         config: ``obstacle_min_rise_m`` (0: nothing is raised), slope and rows.
+        lut: 256 bools by label id, the classes tested.
     """
     labels = as_label_map(labels)
     raised = np.zeros(labels.shape, dtype=bool)
     if config.obstacle_min_rise_m <= 0.0:
         return raised
-    candidate = TRAIL_LUT[labels] & valid
+    candidate = lut[labels] & valid
     rows = np.flatnonzero(candidate.any(axis=1))
     if len(rows) == 0:
         return raised
@@ -176,7 +186,8 @@ def near_field_hazard(
     the flat ground (``camera.ground_points``). Sky pixels, pixels with depth outside
     (0, ``far_limit_m``), points higher than ``clearance_height_m`` (with depth) and pixels off the grid
     are skipped. Non-traversable pixels count as in :func:`hazard_pixels`; with depth, so do the
-    trail-labelled pixels of :func:`raised_pixels` (whatever their confidence). A cell is a hazard when it
+    trail-labelled pixels of :func:`raised_pixels` (whatever their confidence), and with
+    ``hazard_needs_rise`` a non-traversable pixel counts only if it rises too. A cell is a hazard when it
     holds a non-traversable pixel inside the corridor (``hazard_side_margin_m`` inside its sides) and its neighbourhood (``hazard_cluster_cells``) holds
     at least ``min_hazard_hits`` of them. Corridor parts beyond ``grid_x_max_m`` are not seen.
 
@@ -201,8 +212,13 @@ def near_field_hazard(
         # Points above the vehicle's clearance (tree canopies over the trail) block nothing.
         valid = (flat_labels != SKY) & (d > 0.0) & (d < config.far_limit_m) & (z < config.clearance_height_m)
         shape = np.shape(labels)[:2]
+        # With hazard_needs_rise the test also decides on the pixels labelled non-traversable.
         raised = raised_pixels(
-            labels, np.stack([x, y, z], axis=-1).reshape(*shape, 3), valid.reshape(shape), config
+            labels,
+            np.stack([x, y, z], axis=-1).reshape(*shape, 3),
+            valid.reshape(shape),
+            config,
+            lut=_TRAIL_OR_BLOCKED_LUT if config.hazard_needs_rise else TRAIL_LUT,
         )
 
     nx = math.ceil(config.grid_x_max_m / config.grid_cell_m - 1e-9)
@@ -221,7 +237,11 @@ def near_field_hazard(
         blocked &= ~unconfident
     rises = None
     if depth is not None:
-        rises = raised.ravel()[on_grid] & ~blocked
+        raised_here = raised.ravel()[on_grid]
+        if config.hazard_needs_rise:  # a flat region labelled obstacle brakes for nothing
+            blocked &= raised_here
+            raised_here &= class_mask(point_labels, TRAIL_LUT)
+        rises = raised_here & ~blocked
         blocked |= rises
     free = class_mask(point_labels, TRAVERSABLE_LUT) & ~blocked
     grid = GroundGrid(

@@ -111,6 +111,7 @@ def drive_job(job: dict[str, Any]) -> dict[str, Any]:
         hazard_memory_frames=stack.hazard_memory,
         policy=stack.policy,
         shield=stack.shield,
+        hazard_needs_rise=stack.hazard_needs_rise,
     )
     path = rec.trajectory[
         np.r_[np.arange(0, len(rec.trajectory) - 1, TRAJECTORY_STEP), len(rec.trajectory) - 1]

@@ -29,7 +29,8 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import read_yaml
 
 TOP_KEYS = {"campaign", "scenarios", "seeds", "stacks", "max_steps"}
-STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "camera_px", "policy", "shield"}
+STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "hazard_needs_rise", "camera_px",
+              "policy", "shield"}  # fmt: skip
 
 
 class CampaignError(InputError):
@@ -48,6 +49,8 @@ class Stack:
         camera_px: forward camera size [px].
         policy: a policy folder or ``default`` drives instead of the pilot (None: the pilot).
         shield: the braking shield guards the policy.
+        hazard_needs_rise: predicted hazards brake only where depth shows them rising
+            (``TraversabilityConfig.hazard_needs_rise``).
     """
 
     name: str
@@ -57,11 +60,14 @@ class Stack:
     camera_px: int = 128
     policy: str | None = None
     shield: bool = False
+    hazard_needs_rise: bool = False
 
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
         out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
         out = {k: v for k, v in asdict(self).items() if k != "name"}
+        if not self.hazard_needs_rise:  # so that stacks without it keep the keys they had
+            del out["hazard_needs_rise"]
         if self.policy is None and not self.shield:
             del out["policy"], out["shield"]
         else:  # the weights, not only the path: a policy retrained in place is another stack
@@ -173,7 +179,12 @@ def _stack(raw: Any, i: int, source: str) -> Stack:
         raise _fail(source, f"{where}.shield", f"expected true or false, got {shield!r}")
     if shield and policy is None:
         raise _fail(source, f"{where}.shield", "the braking shield guards a policy: give policy too")
-    return Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield)
+    needs_rise = raw.get("hazard_needs_rise", False)
+    if not isinstance(needs_rise, bool):
+        raise _fail(source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}")
+    return Stack(
+        name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise
+    )
 
 
 def stack_from_dict(raw: Any, source: str = "stack") -> Stack:

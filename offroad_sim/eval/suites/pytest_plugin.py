@@ -25,6 +25,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--offroad-perception", default="default", help="oracle, default or a checkpoint folder")
     group.addoption("--offroad-hazard-memory", type=int, default=None, help="pilot hazard memory [frames]")
     group.addoption("--offroad-hazard-min-confidence", type=float, default=None, help="pilot confidence gate")
+    group.addoption("--offroad-hazard-needs-rise", action="store_true",
+                    help="pilot: predicted hazards brake only where depth shows them rising")  # fmt: skip
     group.addoption("--offroad-baseline", default=None, help="an earlier results.json: only regressions fail")
     group.addoption("--offroad-workers", type=int, default=1, help="worker processes for the cases")
     group.addoption("--offroad-quick", action="store_true", help="only the suite's quick cases")
@@ -78,7 +80,8 @@ def _stack(config: pytest.Config):
 
     raw = {"name": "pytest", "perception": config.getoption("offroad_perception"),
            "hazard_memory": config.getoption("offroad_hazard_memory"),
-           "hazard_min_confidence": config.getoption("offroad_hazard_min_confidence")}  # fmt: skip
+           "hazard_min_confidence": config.getoption("offroad_hazard_min_confidence"),
+           "hazard_needs_rise": config.getoption("offroad_hazard_needs_rise")}  # fmt: skip
     return stack_from_dict(raw, "--offroad-perception")
 
 

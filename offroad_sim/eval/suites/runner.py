@@ -49,7 +49,8 @@ def _driver(stack: Stack):
     if key not in _WORKER:
         _WORKER[key] = make_driver(stack.perception, policy=stack.policy, shield=stack.shield,
                                    hazard_min_confidence=stack.hazard_min_confidence,
-                                   hazard_memory_frames=stack.hazard_memory)  # fmt: skip
+                                   hazard_memory_frames=stack.hazard_memory,
+                                   hazard_needs_rise=stack.hazard_needs_rise)  # fmt: skip
     return _WORKER[key]
 
 

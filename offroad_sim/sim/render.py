@@ -132,6 +132,7 @@ class FrameRenderer:
         # With the sun's shadow pass on, MuJoCo must draw the props (its shadow casters) itself.
         self._props_cast_shadows = bool(model.vis.quality.shadowsize > 0 and model.light_castshadow.any())
         self._reverse_z: bool | None = None  # MuJoCo's depth mapping, read after its first render
+        self._frame_view: View | None = None  # this frame's camera for draw_triangles (see _view)
 
     def close(self) -> None:
         """Frees this renderer's MuJoCo render context (also done when garbage-collected); the
@@ -236,10 +237,13 @@ class FrameRenderer:
         passing = (props.error_m[rows] * (focal_px / LOD_MAX_ERROR_PX) <= dist[:, None]).sum(axis=1)
         return np.maximum(passing - 1, 0)  # errors grow with the level: those that pass come first
 
-    def _swap_props(self, ids: np.ndarray, level_of_row: np.ndarray) -> None:
-        """Draws each prop in the scene as its mesh at its level (``level_of_row`` by row of
-        ``_PropMeshes``), scaled to the geom in its frame; ``ids`` from ``_scene_ids``."""
+    def _swap_props(self, ids: np.ndarray, rows: np.ndarray, levels: np.ndarray) -> None:
+        """Draws each prop in the scene as its mesh at its level (``levels`` of the props of
+        ``rows`` of ``_PropMeshes``; the finest for others), scaled to the geom in its frame;
+        ``ids`` from ``_scene_ids``."""
         props = self._props
+        level_of_row = np.zeros(len(props.geom), dtype=np.int64)
+        level_of_row[rows] = levels
         row = np.where(ids[:, 1] >= 0, props.row[ids[:, 0]], -1)
         at = np.flatnonzero(row >= 0)
         row = row[at]
@@ -342,8 +346,11 @@ class FrameRenderer:
                 scn.flags[f] = v
 
     def _view(self, viewport: mujoco.MjrRect) -> View:
-        """The scene's camera as MuJoCo's renderer sets it up, for drawing outside it; binds the
-        offscreen framebuffer (draw and read) as ``mjr_setBuffer`` does."""
+        """The scene's camera as MuJoCo's renderer sets it up, for drawing outside it (computed
+        once a frame); binds the offscreen framebuffer (draw and read) as ``mjr_setBuffer`` does."""
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        if self._frame_view is not None:  # the scene's camera has not moved since
+            return self._frame_view
         if self._reverse_z is None:
             self._reverse_z = reverse_z_in_use()  # MuJoCo has rendered on this context by now
         cam = mujoco.mjv_averageCamera(self._scene.camera[0], self._scene.camera[1])
@@ -356,8 +363,8 @@ class FrameRenderer:
             cam.frustum_near,
             cam.frustum_far,
         )
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
-        return View((viewport.width, viewport.height), frustum, _look_at(cam), self._reverse_z)
+        self._frame_view = View((viewport.width, viewport.height), frustum, _look_at(cam), self._reverse_z)
+        return self._frame_view
 
     def _label_pass(
         self,
@@ -377,6 +384,11 @@ class FrameRenderer:
         mujoco.mjr_readPixels(self._seg, zbuf, viewport, self._con)
         seg = np.flipud(self._seg)
         return np.where(seg[..., 2] == PROP_MARK, seg[..., 0], SKY)
+
+    def _props_over_ground(self, is_prop: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """(H, W) uint8: the prop class of ``seg`` where ``is_prop``, else 255 (terrain, classed
+        later from the depth) where the z-buffer holds a surface, else SKY."""
+        return np.where(is_prop, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY)).astype(np.uint8)
 
     def render_front(
         self, data: mujoco.MjData, *, rgb: bool = True, depth: bool = True, labels: bool = True
@@ -400,30 +412,27 @@ class FrameRenderer:
         want_depth = depth or labels
         try:
             self._update_scene(data, self._opt_front)
+            self._frame_view = None  # a new camera: _view computes it once for this frame
             ids = self._scene_ids()
             self._apply_tile_lod(pos, self._camera.focal_px, ids)
             image = out = None
             if rgb:
                 if mujoco_props:
-                    level_of_row = np.zeros(len(self._props.geom), dtype=np.int64)
-                    level_of_row[rows] = levels
-                    self._swap_props(ids, level_of_row)
+                    self._swap_props(ids, rows, levels)
                 image = self._colour(viewport, self._zbuf, rot, None if mujoco_props else props)
                 if labels and mujoco_props:
                     # The same triangles through another transform: the nearest within rounding.
                     seg = self._label_pass(viewport, props, self._zseg, clear=True)
                     nearest = np.flipud(self._zseg <= self._zbuf + SAME_DEPTH) & (seg != SKY)
-                    out = np.where(nearest, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
+                    out = self._props_over_ground(nearest, seg)
                 elif labels:  # the very fragments the colour pass kept
                     seg = self._label_pass(viewport, props, None, depth_equal=True)
-                    out = np.where(seg != SKY, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
+                    out = self._props_over_ground(seg != SKY, seg)
             else:  # labels and depth in one go: terrain by MuJoCo, props by the label pass
                 self._terrain_pass(viewport)
                 seg = self._label_pass(viewport, props, self._zbuf)
                 if labels:
-                    out = np.where(seg != SKY, seg, np.where(np.flipud(self._zbuf < 1.0), 255, SKY))
-            if out is not None:
-                out = out.astype(np.uint8)
+                    out = self._props_over_ground(seg != SKY, seg)
         finally:
             self._model.geom_group[:] = self._built.base_group
         if not want_depth:
@@ -452,9 +461,7 @@ class FrameRenderer:
         self._apply_tile_lod(pos, focal, ids)
         rows = self._props.row[ids[ids[:, 1] >= 0, 0]]
         rows = rows[rows >= 0]
-        level_of_row = np.zeros(len(self._props.geom), dtype=np.int64)
-        level_of_row[rows] = self._prop_levels(pos, focal, rows)
-        self._swap_props(ids, level_of_row)
+        self._swap_props(ids, rows, self._prop_levels(pos, focal, rows))
         viewport = mujoco.MjrRect(0, 0, width, height)
         mujoco.mjr_render(viewport, self._scene, self._con)
         out = np.zeros((height, width, 3), dtype=np.uint8)

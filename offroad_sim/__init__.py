@@ -14,11 +14,15 @@ __version__ = "0.1.0"
 __all__ = [
     "ENV_ID",
     "ObservationSpec",
+    "Segmentation",
     "SegmentationObservation",
+    "Segmenter",
     "TraversalScore",
     "VecSegmentation",
     "__version__",
+    "case_world",
     "load_policy",
+    "load_segmenter",
     "policy_kwargs",
 ]
 # Imported on first use: they pull in torch and stable-baselines3.
@@ -27,6 +31,10 @@ _LAZY = {
     "SegmentationObservation": "offroad_sim.envs.segmentation_obs",
     "VecSegmentation": "offroad_sim.envs.segmentation_obs",
     "load_policy": "offroad_sim.learn.policy",
+    "case_world": "offroad_sim.world.placement",
+    "load_segmenter": "offroad_sim.perception.runtime.load",
+    "Segmenter": "offroad_sim.perception.runtime.segmenter",
+    "Segmentation": "offroad_sim.perception.runtime.segmenter",
 }
 
 

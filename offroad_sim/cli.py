@@ -16,7 +16,7 @@ from offroad_sim.world.scenario import SHADOW_MODES
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.snapshot import render_snapshot
+    from offroad_sim.viz.snapshot import render_snapshot
 
     info = render_snapshot(
         args.scenario,
@@ -33,21 +33,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_drive(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.episode import drive
+    from offroad_sim.eval.drive import drive
 
     s = drive(
-        args.scenario,
-        args.seed,
-        args.out,
-        perception=args.perception,
-        camera_px=args.camera_px,
-        video=not args.no_video,
-        max_steps=args.max_steps,
-        hazard_min_confidence=args.hazard_min_confidence,
-        hazard_memory_frames=args.hazard_memory,
-        policy=args.policy,
-        shield=args.shield,
-        hazard_needs_rise=args.hazard_needs_rise,
+        args.scenario, args.seed, args.out, _stack(args), video=not args.no_video, max_steps=args.max_steps
     )
     outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
     print(
@@ -86,26 +75,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         return 0
     from offroad_sim.eval.seed_sweep import run_campaign
 
-    result = run_campaign(
-        args.scenario,
-        _seed_range(args.seeds),
-        perception=args.perception,
-        out=args.out,
-        hazard_min_confidence=args.hazard_min_confidence,
-        hazard_memory_frames=args.hazard_memory,
-        policy=args.policy,
-        shield=args.shield,
-        hazard_needs_rise=args.hazard_needs_rise,
-    )
+    result = run_campaign(args.scenario, _seed_range(args.seeds), _stack(args), out=args.out)
     print(json.dumps(result["summary"], indent=2))
     return 0
 
 
 def _cmd_regress(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.campaign.spec import stack_from_dict
     from offroad_sim.eval.suites.runner import compare, load_results, run_suite, write_outputs
     from offroad_sim.eval.suites.spec import load_suite
     from offroad_sim.io import write_json
+    from offroad_sim.rollout.stack import stack_from_dict
 
     if args.update_baseline and not args.baseline:
         raise InputError("--update-baseline: give the baseline file to write with --baseline FILE")
@@ -160,6 +139,17 @@ def _cmd_regress(args: argparse.Namespace) -> int:
     return 1 if comparison["regressions"] else 0
 
 
+def _stack(args: argparse.Namespace):
+    """The stack the driver flags of ``drive`` and ``evaluate`` describe (checked where it is made
+    into a driver, naming the flag)."""
+    from offroad_sim.rollout.stack import Stack
+
+    return Stack(
+        "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
+        getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise,
+    )  # fmt: skip
+
+
 def _seed_range(text: str) -> range:
     try:
         a, b = (int(v) for v in text.split(":"))
@@ -171,7 +161,7 @@ def _seed_range(text: str) -> range:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.dataset import write_dataset
+    from offroad_sim.rollout.dataset import write_dataset
 
     scenarios = [s for s in args.scenario.split(",") if s]
     if not scenarios:
@@ -187,7 +177,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_merge_datasets(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.dataset import merge_datasets
+    from offroad_sim.perception.data.layout import merge_datasets
 
     m = merge_datasets(args.sources, args.out, overwrite=args.overwrite)
     print(
@@ -199,7 +189,7 @@ def _cmd_merge_datasets(args: argparse.Namespace) -> int:
 def _cmd_train_seg(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from offroad_sim.perception.train import DEFAULT_CLASS_WEIGHTS, TrainConfig, train_segmenter
+    from offroad_sim.perception.training.train import DEFAULT_CLASS_WEIGHTS, TrainConfig, train_segmenter
 
     weights = dict(DEFAULT_CLASS_WEIGHTS)
     for item in args.class_weight:
@@ -228,7 +218,7 @@ def _cmd_train_seg(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval_seg(args: argparse.Namespace) -> int:
-    from offroad_sim.perception.evaluate import evaluate_segmenter
+    from offroad_sim.perception.metrics.evaluate import evaluate_segmenter
 
     m = evaluate_segmenter(args.checkpoint, args.data, args.out, split=args.split, threads=args.threads)
     print(
@@ -241,22 +231,22 @@ def _cmd_eval_seg(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_seg(args: argparse.Namespace) -> int:
-    from offroad_sim.perception.checkpoint import export_half
+    from offroad_sim.perception.runtime.checkpoint import export_half
 
     out = export_half(args.checkpoint, args.out)
     print(f"wrote {out} with float16 weights")
     if args.onnx:
-        from offroad_sim.perception.runtime import export_onnx
+        from offroad_sim.perception.runtime.onnx_runtime import export_onnx
 
         print(f"wrote {export_onnx(out)} (the ONNX Runtime graph load_segmenter uses)")
     return 0
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from offroad_sim.perception import studies
+    from offroad_sim.eval.studies import papers
 
     if args.which == "closed-loop":
-        from offroad_sim.eval.study_closed_loop import checkpoints_of, study_closed_loop
+        from offroad_sim.eval.studies.closed_loop import checkpoints_of, study_closed_loop
 
         items = [c for c in (args.checkpoints or "").split(",") if c]
         seeds = _seed_range(args.seeds)
@@ -272,7 +262,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
         print(f"wrote study.json, study.md and {', '.join(doc['figures'])} to {args.out}")
         return 0
     if args.which == "augmentation":
-        result = studies.study_augmentation(
+        result = papers.study_augmentation(
             args.data,
             args.out,
             epochs=args.epochs,
@@ -280,7 +270,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
             threads=args.threads,
         )
     else:
-        result = studies.study_attention(
+        result = papers.study_attention(
             args.data,
             args.out,
             epochs=args.epochs,
@@ -298,7 +288,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from offroad_sim.envs.segmentation_obs import ObservationSpec
     from offroad_sim.learn.train import TrainConfig, train_policy
-    from offroad_sim.perception.segmenter import check_perception
+    from offroad_sim.perception.runtime.resolve import check_perception
 
     seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
     scenarios = tuple(s for s in args.scenarios.split(",") if s)

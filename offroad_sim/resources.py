@@ -23,3 +23,14 @@ def data_dir(name: str) -> Path:
     if source.is_dir():
         return source
     raise FileNotFoundError(f"offroad-sim data folder {name!r} not found (looked in {packaged} and {source})")
+
+
+DEFAULT_POLICY = "policy_default"  # folder of the shipped policy under policies/
+POLICY_MODEL_FILE = "model.zip"  # the stable-baselines3 save in a policy folder
+
+
+def policy_dir(path_or_default: str | Path) -> Path:
+    """The folder named by ``--policy`` (``default``: the shipped policy)."""
+    if str(path_or_default) == "default":
+        return data_dir("policies") / DEFAULT_POLICY
+    return Path(path_or_default)

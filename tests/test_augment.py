@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from offroad_sim.perception import augment as aug
+from offroad_sim.perception.data import augment as aug
 
 
 def _coordinate_sample(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:

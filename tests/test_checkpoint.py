@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from offroad_sim.classes import CLASS_NAMES, PALETTE
-from offroad_sim.perception import checkpoint as ck
+from offroad_sim.perception.runtime import checkpoint as ck
 
 
 class TinyNet(nn.Module):
@@ -147,7 +147,7 @@ def test_mismatched_architecture_lists_keys(tmp_path):
 
 
 def test_export_half_halves_the_weights_and_still_loads(tmp_path):
-    from offroad_sim.perception.checkpoint import export_half, load_checkpoint, save_checkpoint
+    from offroad_sim.perception.runtime.checkpoint import export_half, load_checkpoint, save_checkpoint
 
     model = torch.nn.Sequential(torch.nn.Conv2d(3, 8, 3), torch.nn.BatchNorm2d(8))
     src = save_checkpoint(tmp_path / "src", model, _meta())

@@ -104,15 +104,15 @@ def test_the_hazard_confidence_gate_reaches_the_pilot_and_is_checked(tmp_path, c
 
 
 def test_hazard_needs_rise_reaches_the_pilot(tmp_path):
-    from offroad_sim.eval.episode import make_driver
+    from offroad_sim.rollout import Stack, make_driver
 
     args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
     for flag, on in (([], False), (["--hazard-needs-rise"], True)):
         out = tmp_path / f"r{on}"
         assert main([*args, "--out", str(out), *flag]) == 0
         assert json.loads((out / "score.json").read_text())["hazard_needs_rise"] is on
-    assert make_driver("oracle", hazard_needs_rise=True).config.hazard_needs_rise
-    assert not make_driver("oracle").config.hazard_needs_rise
+    assert make_driver(Stack("s", hazard_needs_rise=True)).config.hazard_needs_rise
+    assert not make_driver(Stack("s")).config.hazard_needs_rise
 
 
 def test_the_hazard_memory_reaches_the_pilot_and_is_checked(tmp_path, capsys):
@@ -152,7 +152,7 @@ def test_train_seg_then_eval_seg_through_the_cli(tmp_path):
     half = tmp_path / "half"
     assert main(["export-seg", "--checkpoint", str(run), "--out", str(half), "--onnx"]) == 0
     assert (half / "model.onnx").is_file()
-    from offroad_sim.perception.inference import load_segmenter
+    from offroad_sim.perception.runtime import load_segmenter
 
     assert load_segmenter(half, runtime="onnx").onnx_path == half / "model.onnx"  # found, not re-exported
     metrics = json.loads((out / "metrics.json").read_text())

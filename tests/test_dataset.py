@@ -7,8 +7,9 @@ import json
 import pytest
 
 from offroad_sim.errors import InputError
-from offroad_sim.eval.dataset import merge_datasets, split_seeds, write_dataset
-from offroad_sim.perception.palettes import ycor_dataset
+from offroad_sim.perception.data.layout import merge_datasets, split_seeds
+from offroad_sim.perception.data.palettes import ycor_dataset
+from offroad_sim.rollout.dataset import write_dataset
 
 
 def test_split_seeds_are_disjoint_blocks():

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from offroad_sim.envs import ENV_ID
-from offroad_sim.eval.episode import PilotDriver, run_driver
+from offroad_sim.rollout import PilotDriver, run_driver
 from offroad_sim.world import generate_world, load_scenario
 from tests.worlds import rock
 

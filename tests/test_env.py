@@ -90,7 +90,7 @@ def test_same_seed_same_episode():
 
 
 def test_same_seed_same_episode_score():
-    from offroad_sim.eval.episode import run_episode
+    from offroad_sim.rollout import run_episode
 
     a = run_episode("shadow_trail", 4, max_steps=40, progress=False).score
     b = run_episode("shadow_trail", 4, max_steps=40, progress=False).score

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 
 from offroad_sim.envs import ENV_ID
-from offroad_sim.eval.episode import PilotDriver, ScriptedDriver, run_driver
+from offroad_sim.rollout import PilotDriver, ScriptedDriver, run_driver
 
 
 def test_run_driver_calls_the_hook_every_step_and_scores_the_episode():

@@ -11,7 +11,7 @@ from offroad_sim.classes import GRASS, OBSTACLE, SKY, SMOOTH_TRAIL
 from offroad_sim.control.hazard_memory import HazardMemory, HazardMemoryConfig
 from offroad_sim.control.pilot import Pilot
 from offroad_sim.geometry import CameraSpec
-from offroad_sim.perception.segmenter import OracleSegmenter
+from offroad_sim.perception.runtime.segmenter import OracleSegmenter
 from offroad_sim.traversability import DEFAULT_CONFIG, NearFieldHazard, TraversabilityConfig
 from offroad_sim.traversability.hazard import GroundGrid, clustered_cells
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD, CORRIDOR
@@ -185,7 +185,7 @@ def test_pilot_with_memory_brakes_after_confirmation_and_needs_a_yaw_rate():
 def test_hazard_memory_config_from_a_frame_count():
     from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY
     from offroad_sim.errors import InputError
-    from offroad_sim.eval.episode import hazard_memory_config
+    from offroad_sim.rollout.stack import hazard_memory_config
 
     assert hazard_memory_config() is DEFAULT_HAZARD_MEMORY
     assert hazard_memory_config(0) is None
@@ -197,7 +197,7 @@ def test_hazard_memory_config_from_a_frame_count():
 
 
 def test_the_video_ground_panel_shows_confirmed_hazards_inside_the_corridor():
-    from offroad_sim.eval.episode import PANEL_PX, _ground_panel
+    from offroad_sim.viz.video import PANEL_PX, _ground_panel
 
     labels, depth = flat_scene(obstacle=True)
     rgb = np.zeros((*labels.shape, 3), np.uint8)

@@ -19,27 +19,28 @@ from offroad_sim.classes import (
     SKY,
     SMOOTH_TRAIL,
 )
-from offroad_sim.perception import inference, runtime
-from offroad_sim.perception.checkpoint import META_FILE, WEIGHTS_FILE, CheckpointError, save_checkpoint
-from offroad_sim.perception.evaluate import METRICS_FILE, evaluate_segmenter
-from offroad_sim.perception.inference import (
-    DEFAULT_CHECKPOINT,
-    RUNTIME_ENV,
-    OnnxSegmenter,
-    TorchSegmenter,
-    load_segmenter,
-    ycor_ids,
-)
-from offroad_sim.perception.metrics import mean_iou, per_class_f1, per_class_iou
-from offroad_sim.perception.models import build
-from offroad_sim.perception.segmenter import Segmentation, Segmenter
-from offroad_sim.perception.torch_data import (
+from offroad_sim.perception.data.datasets import (
     Normalization,
     convert_labels,
     load_split,
     resize_image,
 )
-from offroad_sim.perception.train import TrainConfig, train_segmenter
+from offroad_sim.perception.metrics import mean_iou, per_class_f1, per_class_iou
+from offroad_sim.perception.metrics.evaluate import METRICS_FILE, evaluate_segmenter
+from offroad_sim.perception.models import build
+from offroad_sim.perception.runtime import load, torch_runtime
+from offroad_sim.perception.runtime import onnx_runtime as runtime
+from offroad_sim.perception.runtime.checkpoint import (
+    META_FILE,
+    WEIGHTS_FILE,
+    CheckpointError,
+    save_checkpoint,
+)
+from offroad_sim.perception.runtime.load import RUNTIME_ENV, load_segmenter
+from offroad_sim.perception.runtime.onnx_runtime import OnnxSegmenter
+from offroad_sim.perception.runtime.segmenter import Segmentation, Segmenter
+from offroad_sim.perception.runtime.torch_runtime import DEFAULT_CHECKPOINT, TorchSegmenter, ycor_ids
+from offroad_sim.perception.training.train import TrainConfig, train_segmenter
 from tests.test_train import TINY, write_dataset
 
 
@@ -247,10 +248,8 @@ def test_corrupt_or_mismatched_checkpoints_name_the_path(fcn6_checkpoint: Path, 
 
 
 def test_missing_default_model_names_its_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import offroad_sim.perception.inference as inference
-
     missing = tmp_path / "policies" / "default"
-    monkeypatch.setattr(inference, "default_checkpoint_dir", lambda: missing)
+    monkeypatch.setattr(torch_runtime, "default_checkpoint_dir", lambda: missing)
     with pytest.raises(CheckpointError, match=str(missing)):
         load_segmenter(DEFAULT_CHECKPOINT)
 
@@ -333,7 +332,7 @@ def test_runtime_selection(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> N
     assert load_segmenter(folder, runtime="onnx").runtime == "onnx"  # the argument wins
     monkeypatch.delenv(RUNTIME_ENV)
 
-    monkeypatch.setattr(inference, "onnx_available", lambda: False)
+    monkeypatch.setattr(load, "onnx_available", lambda: False)
     assert load_segmenter(folder).runtime == "torch"
     with pytest.raises(ImportError, match="onnxruntime"):
         load_segmenter(folder, runtime="onnx")
@@ -422,12 +421,14 @@ def test_a_graph_that_disagrees_with_torch_is_refused(
 
 def test_onnx_and_torch_segmenters_drive_the_same_closed_loop(monkeypatch: pytest.MonkeyPatch) -> None:
     """The shipped model on both runtimes, 80 closed-loop steps of trail_easy seed 5: same drive."""
-    from offroad_sim.eval.episode import run_episode
+    from offroad_sim.rollout import Stack, run_episode
 
     records = {}
     for name in ("torch", "onnx"):
         monkeypatch.setenv("OFFROAD_SIM_SEG_RUNTIME", name)
-        records[name] = run_episode("trail_easy", 5, perception="default", max_steps=80, progress=False)
+        records[name] = run_episode(
+            "trail_easy", 5, Stack("default", "default"), max_steps=80, progress=False
+        )
     torch_rec, onnx_rec = records["torch"], records["onnx"]
     assert [e["kind"] for e in onnx_rec.events] == [e["kind"] for e in torch_rec.events]
     np.testing.assert_allclose(onnx_rec.trajectory, torch_rec.trajectory, atol=0.02)

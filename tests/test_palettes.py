@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from offroad_sim.classes import CLASS_NAMES, GRASS, OBSTACLE, PALETTE, SMOOTH_TRAIL
-from offroad_sim.perception import palettes as pal
+from offroad_sim.perception.data import palettes as pal
 
 SHARED_PALETTES = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "palettes.yaml"
 

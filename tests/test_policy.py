@@ -22,7 +22,6 @@ from offroad_sim.envs.segmentation_obs import (
     VecSegmentation,
 )
 from offroad_sim.errors import InputError
-from offroad_sim.eval.episode import run_driver
 from offroad_sim.learn.policy import (
     POLICY_FORMAT,
     LoadedPolicy,
@@ -31,7 +30,8 @@ from offroad_sim.learn.policy import (
     load_policy,
     save_policy,
 )
-from offroad_sim.perception.segmenter import Segmentation
+from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.rollout import Stack, run_driver
 
 PX = 64  # camera size of these tests [px]
 
@@ -115,7 +115,7 @@ def same(a: dict, b: dict, exact: bool) -> None:
 
 @pytest.mark.parametrize("perception", ["oracle", "default"])
 def test_batched_and_per_env_segmentation_give_the_same_observations(perception):
-    from offroad_sim.perception.inference import load_segmenter
+    from offroad_sim.perception.runtime import load_segmenter
 
     segmenter = None if perception == "oracle" else load_segmenter("default", runtime="torch")
     use = "oracle" if segmenter is None else segmenter
@@ -237,11 +237,11 @@ def test_the_shield_brakes_for_a_rock_and_its_brakes_are_counted(tmp_path):
 
 
 def test_driving_a_saved_policy_is_deterministic_per_seed(tmp_path):
-    from offroad_sim.eval.episode import run_episode
+    from offroad_sim.rollout import run_episode
 
     folder = constant_policy(tmp_path / "p", ObservationSpec(size_px=16, frames=2), steer=0.1, throttle=0.4)
-    runs = [run_episode("trail_easy", 7, policy=str(folder), perception="oracle", camera_px=PX, max_steps=40,
-                        progress=False) for _ in range(2)]  # fmt: skip
+    stack = Stack("p", "oracle", camera_px=PX, policy=str(folder))
+    runs = [run_episode("trail_easy", 7, stack, max_steps=40, progress=False) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].trajectory, runs[1].trajectory)
     assert runs[0].score == runs[1].score
     assert runs[0].score["policy"] == str(folder) and runs[0].score["distance_m"] > 1.0
@@ -317,7 +317,7 @@ def test_policy_flags_are_checked(tmp_path, capsys):
 
 
 def test_a_campaign_stack_takes_a_policy_and_keeps_pilot_keys(tmp_path):
-    from offroad_sim.eval.campaign.spec import Stack, stack_from_dict
+    from offroad_sim.rollout.stack import stack_from_dict
 
     folder = constant_policy(tmp_path / "p", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.5)
     stack = stack_from_dict({"name": "pol", "perception": "oracle", "policy": str(folder), "shield": True})

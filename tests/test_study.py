@@ -9,13 +9,13 @@ from pathlib import Path
 import pytest
 
 from offroad_sim.errors import InputError
-from offroad_sim.eval.study_closed_loop import (
+from offroad_sim.eval.studies.closed_loop import (
     CLOSED_LOOP_METRICS,
     checkpoints_of,
     correlations,
     study_closed_loop,
 )
-from offroad_sim.perception.train import TrainConfig, train_segmenter
+from offroad_sim.perception.training.train import TrainConfig, train_segmenter
 from tests.test_train import TINY, write_dataset
 
 

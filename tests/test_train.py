@@ -20,18 +20,18 @@ from offroad_sim.classes import (
     SKY,
     SMOOTH_TRAIL,
 )
+from offroad_sim.eval.studies.papers import study_attention, study_augmentation
 from offroad_sim.io import write_json, write_png
-from offroad_sim.perception.checkpoint import CheckpointError, load_checkpoint
-from offroad_sim.perception.palettes import IGNORE_INDEX, load_palette, write_label_png
-from offroad_sim.perception.studies import study_attention, study_augmentation
-from offroad_sim.perception.torch_data import (
+from offroad_sim.perception.data.datasets import (
     Normalization,
     SegmentationDataset,
     load_split,
     manifest_hash,
     sample_geometry,
 )
-from offroad_sim.perception.train import HISTORY_FILE, STATE_FILE, TrainConfig, train_segmenter
+from offroad_sim.perception.data.palettes import IGNORE_INDEX, load_palette, write_label_png
+from offroad_sim.perception.runtime.checkpoint import CheckpointError, load_checkpoint
+from offroad_sim.perception.training.train import HISTORY_FILE, STATE_FILE, TrainConfig, train_segmenter
 
 SPLITS = {"train": 6, "val": 2, "test": 2}
 # A small, fast model for the loop tests (1 thread: the test machine is shared).

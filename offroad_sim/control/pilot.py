@@ -10,7 +10,7 @@ import numpy as np
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.control.trail_controller import ControlDecision, TrailController
 from offroad_sim.geometry import CameraSpec
-from offroad_sim.perception.segmenter import Segmentation, Segmenter
+from offroad_sim.perception.runtime.segmenter import Segmentation, Segmenter
 from offroad_sim.traversability import (
     DEFAULT_CONFIG,
     NearFieldHazard,

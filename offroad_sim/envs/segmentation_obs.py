@@ -30,7 +30,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offroad_sim.envs.trail_nav import STATE_HIGH, STATE_LOW
 from offroad_sim.errors import InputError
-from offroad_sim.perception.segmenter import Segmentation, Segmenter, make_segmenter, predict_batch
+from offroad_sim.perception.runtime.resolve import resolve_segmenter
+from offroad_sim.perception.runtime.segmenter import Segmentation, Segmenter, predict_batch
 
 STATE_INDEX = np.array([0, 1, 4, 5])  # speed, yaw rate, last steer, last throttle_brake in the env's state
 POLICY_STATE = ("speed_mps", "yaw_rate_rps", "last_steer", "last_throttle_brake")
@@ -171,13 +172,6 @@ def segment(segmenter: Segmenter | None, obs: dict[str, np.ndarray]) -> Segmenta
     if segmenter is None:
         return Segmentation(labels=obs["labels"][..., 0])
     return segmenter.predict(obs["rgb"])
-
-
-def resolve_segmenter(perception: str | Segmenter) -> Segmenter | None:
-    """None for ``oracle`` (the labels are read from the observation), else the segmenter."""
-    if not isinstance(perception, str):
-        return perception
-    return None if perception == "oracle" else make_segmenter(perception, truth=lambda: None)
 
 
 class SegmentationObservation(gym.Wrapper):

@@ -95,7 +95,7 @@ def numpy_reference_ms(repeats: int = 30) -> float:
 def _timed_steps(env, driver, steps: int, seed: int = 0, progress: str | None = None) -> list[float]:
     """Wall times [s] of ``steps`` driver + env steps through the episode runner (new episodes on
     the same world as needed; resets are not timed)."""
-    from offroad_sim.eval.episode import run_driver
+    from offroad_sim.rollout import run_driver
 
     times: list[float] = []
     bar = tqdm(total=steps, desc=progress, unit="step", leave=False, disable=progress is None)
@@ -112,7 +112,7 @@ def env_steps_per_s(obs_type: str, px: int, steps: int = 300, scenario: str = "t
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import ScriptedDriver
+    from offroad_sim.rollout import ScriptedDriver
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type=obs_type, camera_width=px, camera_height=px)
     try:
@@ -135,7 +135,7 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import PilotDriver
+    from offroad_sim.rollout import PilotDriver
 
     env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)
     try:
@@ -342,7 +342,7 @@ def policy_training_env_steps_per_s(
 
     from offroad_sim.envs.segmentation_obs import ObservationSpec
     from offroad_sim.learn.train import TrainConfig, make_vec_env, new_model
-    from offroad_sim.perception.inference import RUNTIME_ENV
+    from offroad_sim.perception.runtime.load import RUNTIME_ENV
 
     with tempfile.TemporaryDirectory() as tmp, _env_var(RUNTIME_ENV, runtime or "auto"):
         cfg = TrainConfig(out=Path(tmp), perception=perception, scenarios=("trail_easy",), seeds=(0, 8),
@@ -440,7 +440,7 @@ def run_benchmark(
             }
         )
 
-    from offroad_sim.perception.inference import load_segmenter
+    from offroad_sim.perception.runtime.load import load_segmenter
 
     segmenter = load_segmenter("default")
     segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
@@ -617,7 +617,7 @@ def soak(steps: int = 10_000, *, long_drive: bool = True, out: str | Path | None
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import PilotDriver, run_driver
+    from offroad_sim.rollout import PilotDriver, run_driver
 
     def drive(scenario: str, seeds, budget: int, every: int, label: str) -> dict:
         env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128)

@@ -4,7 +4,7 @@ The expert is the pilot on oracle labels (always at hand in a simulator). It dri
 states a learner drives into (DAgger: the learner acts with probability ``1 - beta``), while the
 observation recorded is the *policy's* (label maps from the policy's perception, state), so a policy
 cloned on predicted labels learns to act on what it will see. Every episode runs through the one
-episode runner (:func:`~offroad_sim.eval.episode.run_driver`) in the campaigns' worker pool.
+episode runner (:func:`~offroad_sim.rollout.runner.run_driver`) in the worker pool.
 
 No maintained imitation library fits the pinned versions here (``imitation`` 1.x pins Gymnasium
 0.29 and SB3 2.2), so behaviour cloning is a few lines of torch on the SB3 policy itself.
@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.segmentation_obs import (
     ObservationSpec,
     PolicyObservation,
@@ -30,8 +31,10 @@ from offroad_sim.envs.segmentation_obs import (
 )
 from offroad_sim.io import atomic_write
 from offroad_sim.learn.policy import LoadedPolicy, load_policy
+from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 GAMMA = 0.99  # discount of the value targets (PPO's default)
+EXPERT = Stack("expert", perception="oracle")  # the pilot on ground-truth labels
 
 
 @dataclass
@@ -101,11 +104,9 @@ class ImitationDriver:
         self, spec: ObservationSpec, perception: str, learner: LoadedPolicy | None = None,
         beta: float = 1.0, seed: int = 0,
     ) -> None:  # fmt: skip
-        from offroad_sim.eval.episode import PilotDriver
-
         self.spec, self.learner, self.beta = spec, learner, beta
         self.name = f"imitation/{perception}/beta{beta:g}"
-        self.expert = PilotDriver("oracle")
+        self.expert = make_driver(EXPERT)
         self.segmenter = resolve_segmenter(perception)
         self._rng = np.random.default_rng(seed)
         self.builder: PolicyObservation | None = None
@@ -134,9 +135,6 @@ _WORKER: dict[str, Any] = {}
 def demo_job(job: dict[str, Any]) -> dict[str, Any]:
     """One demonstration episode (runs in a pool worker): ``scenario``, ``seed``, ``perception``,
     ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``."""
-    from offroad_sim.envs import ENV_ID
-    from offroad_sim.eval.episode import run_driver
-
     px = job["camera_px"]
     env_key = f"env/{job['scenario']}/{px}"
     if env_key not in _WORKER:
@@ -164,8 +162,6 @@ def collect(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[Demons
     Raises:
         RuntimeError: a job failed (its error is in the message).
     """
-    from offroad_sim.eval.pool import run_jobs
-
     results: dict[int, dict] = {}
     for i, res in run_jobs(demo_job, jobs, workers=workers, desc=desc):
         if "error" in res:

@@ -34,12 +34,12 @@ from offroad_sim.envs.segmentation_obs import (
 )
 from offroad_sim.errors import InputError
 from offroad_sim.io import temp_sibling, write_json
-from offroad_sim.perception.segmenter import Segmentation
-from offroad_sim.resources import data_dir
+from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
+from offroad_sim.rollout.stack import Stack, register_driver
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
-DEFAULT_POLICY = "policy_default"  # folder of the shipped policy under policies/
-MODEL_FILE = "model.zip"
+MODEL_FILE = POLICY_MODEL_FILE
 META_FILE = "policy.json"
 ALGORITHMS = ("ppo", "sac")
 POLICY_FORMAT = 1
@@ -69,13 +69,6 @@ class LoadedPolicy:
         """The deterministic action for one observation, clipped to [-1, 1]."""
         action, _ = self.model.predict(obs, deterministic=True)
         return np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
-
-
-def policy_dir(path_or_default: str | Path) -> Path:
-    """The folder named by ``--policy`` (``default``: the shipped policy)."""
-    if str(path_or_default) == "default":
-        return data_dir("policies") / DEFAULT_POLICY
-    return Path(path_or_default)
 
 
 def algorithm_class(name: str):
@@ -217,7 +210,7 @@ class PolicyStep:
 
 
 class PolicyDriver:
-    """A trained policy (optionally with the braking shield) as a :class:`~offroad_sim.eval.episode.Driver`.
+    """A trained policy (optionally with the braking shield) as a :class:`~offroad_sim.rollout.driver.Driver`.
 
     Args:
         policy: a policy folder, ``default``, or a :class:`LoadedPolicy`.
@@ -276,3 +269,13 @@ class PolicyDriver:
         """The driver's own events since the last call (``shield_brake``)."""
         events, self._events = self._events, []
         return events
+
+
+def policy_driver(
+    stack: Stack, config: TraversabilityConfig, memory: HazardMemoryConfig | None
+) -> PolicyDriver:
+    """The driver of a stack with a ``policy`` (registered as kind ``policy`` with the rollout layer)."""
+    return PolicyDriver(stack.policy, stack.perception, shield=stack.shield, config=config, memory=memory)
+
+
+register_driver("policy", policy_driver)

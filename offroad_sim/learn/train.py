@@ -44,10 +44,13 @@ from offroad_sim.learn.policy import (
     MODEL_FILE,
     POLICY_FORMAT,
     LoadedPolicy,
+    PolicyDriver,
     algorithm_class,
     save_model,
     save_policy,
 )
+from offroad_sim.rollout import Stack, run_episode, summarize
+from offroad_sim.rollout.pool import WORKER_ENV
 
 PPO_CONFIG = {"n_steps": 512, "batch_size": 256, "n_epochs": 4, "learning_rate": 1e-4, "gamma": 0.99,
               "gae_lambda": 0.95, "clip_range": 0.1, "ent_coef": 0.0, "max_grad_norm": 0.5}  # fmt: skip
@@ -114,7 +117,6 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
 
     from offroad_sim.envs import ENV_ID
     from offroad_sim.envs.segmentation_obs import SegmentationObservation, VecSegmentation
-    from offroad_sim.eval.pool import WORKER_ENV
 
     def factory(scenario: str):
         def make():
@@ -164,16 +166,16 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
 
 def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
     """Held-out evaluation in this process: the model drives every scenario on the eval seeds; the
-    summary of :func:`~offroad_sim.eval.episode.summarize` plus ``goal_rate``."""
-    from offroad_sim.eval.episode import run_episode, summarize
-    from offroad_sim.learn.policy import PolicyDriver
-
+    summary of :func:`~offroad_sim.rollout.runner.summarize` plus ``goal_rate``."""
     loaded = LoadedPolicy(model, cfg.spec, {}, "training")
+    stack = Stack(
+        "policy_in_training", perception=cfg.perception, camera_px=cfg.camera_px
+    )  # what scores record
     scores = []
     jobs = [(s, seed) for s in cfg.scenarios for seed in range(*cfg.eval_seeds)]
     for scenario, seed in tqdm(jobs, desc="held-out eval", unit="episode", disable=not progress, leave=False):
         driver = PolicyDriver(loaded, cfg.perception)
-        rec = run_episode(scenario, seed, driver=driver, camera_px=cfg.camera_px, progress=False)
+        rec = run_episode(scenario, seed, stack, driver=driver, progress=False)
         scores.append(rec.score)
     summary = summarize(scores)
     summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)

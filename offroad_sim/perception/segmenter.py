@@ -1,100 +1,12 @@
-"""The Segmenter protocol: RGB in, label map (and class probabilities) out.
+"""Deprecated alias of :mod:`offroad_sim.perception.runtime` (moved in 0.2.0; this alias goes in 0.3.0)."""
 
-Anything with ``predict(rgb) -> Segmentation`` plugs into the pilot: the oracle below, a shipped
-model (``load_segmenter``), or a user's own network.
-"""
+import warnings
 
-from __future__ import annotations
+from offroad_sim.perception.runtime import *  # noqa: F403
+from offroad_sim.perception.runtime import __all__  # noqa: F401
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
-
-import numpy as np
-
-
-@dataclass(frozen=True, eq=False)
-class Segmentation:
-    """One segmented frame.
-
-    Attributes:
-        labels: (H, W) uint8 class ids (YCOR, 0..7).
-        probabilities: (H, W, C) float32 softmax probabilities, or None (e.g. the oracle).
-    """
-
-    labels: np.ndarray
-    probabilities: np.ndarray | None = None
-
-    @property
-    def confidence(self) -> np.ndarray | None:
-        """(H, W) max softmax probability, or None."""
-        return None if self.probabilities is None else self.probabilities.max(axis=-1)
-
-
-@runtime_checkable
-class Segmenter(Protocol):
-    """Labels camera frames."""
-
-    name: str
-
-    def predict(self, rgb: np.ndarray) -> Segmentation:
-        """Segments an (H, W, 3) uint8 RGB frame."""
-        ...
-
-
-class OracleSegmenter:
-    """The perfect segmenter: returns the simulator's ground-truth labels for the current frame.
-
-    Args:
-        truth: returns the ground-truth label map of the frame being segmented (e.g.
-            ``lambda: env.unwrapped.frame.labels``); the RGB passed to ``predict`` is ignored.
-    """
-
-    name = "oracle"
-
-    def __init__(self, truth: Callable[[], np.ndarray]) -> None:
-        self._truth = truth
-
-    def predict(self, rgb: np.ndarray) -> Segmentation:
-        labels = self._truth()
-        if labels.shape != rgb.shape[:2]:
-            raise ValueError(f"oracle labels {labels.shape} do not match the frame {rgb.shape[:2]}")
-        return Segmentation(labels=labels)
-
-
-def check_perception(perception: str) -> str:
-    """``perception`` if it is ``oracle``, ``default`` or an existing folder.
-
-    Raises:
-        InputError: anything else.
-    """
-    from pathlib import Path
-
-    from offroad_sim.errors import InputError
-
-    if perception not in ("oracle", "default") and not Path(perception).is_dir():
-        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
-    return perception
-
-
-def make_segmenter(perception: str, truth: Callable[[], np.ndarray]) -> Segmenter:
-    """The segmenter named by a ``--perception`` value: ``oracle`` (``truth()``, the current frame's
-    ground truth), ``default`` (the shipped model) or a checkpoint folder.
-
-    Raises:
-        InputError: anything else (CheckpointError, an InputError, for a broken folder).
-    """
-    if check_perception(perception) == "oracle":
-        return OracleSegmenter(truth)
-    from offroad_sim.perception.inference import load_segmenter
-
-    return load_segmenter(perception)
-
-
-def predict_batch(segmenter: Segmenter, frames: np.ndarray) -> list[Segmentation]:
-    """Segments (N, H, W, 3) uint8 frames: one batched forward pass where the segmenter has
-    ``predict_batch`` (the torch runtime), else one ``predict`` per frame."""
-    batched = getattr(segmenter, "predict_batch", None)
-    if batched is not None:
-        return batched(frames)
-    return [segmenter.predict(f) for f in frames]
+warnings.warn(
+    "offroad_sim.perception.segmenter moved to offroad_sim.perception.runtime; the old path goes in 0.3.0",
+    DeprecationWarning,
+    stacklevel=2,
+)

@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from offroad_sim import __version__
 from offroad_sim.errors import InputError
-from offroad_sim.eval.campaign.spec import CampaignSpec, Stack
-from offroad_sim.eval.pool import run_jobs
+from offroad_sim.eval.campaign.spec import CampaignSpec
 from offroad_sim.io import atomic_write, is_temporary, write_json
+from offroad_sim.rollout import Stack, run_episode, run_jobs
 
 # Episode table columns and their Arrow types (scores as the TraversalScore wrapper gives them).
 EPISODE_COLUMNS = {
@@ -95,24 +96,9 @@ def episode_id(stack: Stack, scenario: str, seed: int) -> str:
 
 def drive_job(job: dict[str, Any]) -> dict[str, Any]:
     """One episode (runs in a worker): the stack's pilot through the episode runner."""
-    from offroad_sim import __version__
-    from offroad_sim.eval.episode import run_episode
-
     stack: Stack = job["stack"]
     t0 = time.perf_counter()
-    rec = run_episode(
-        job["scenario"],
-        job["seed"],
-        perception=stack.perception,
-        camera_px=stack.camera_px,
-        max_steps=job["max_steps"],
-        progress=False,
-        hazard_min_confidence=stack.hazard_min_confidence,
-        hazard_memory_frames=stack.hazard_memory,
-        policy=stack.policy,
-        shield=stack.shield,
-        hazard_needs_rise=stack.hazard_needs_rise,
-    )
+    rec = run_episode(job["scenario"], job["seed"], stack, max_steps=job["max_steps"], progress=False)
     path = rec.trajectory[
         np.r_[np.arange(0, len(rec.trajectory) - 1, TRAJECTORY_STEP), len(rec.trajectory) - 1]
     ]

@@ -76,7 +76,7 @@ class BrakingCase(pytest.Item):
 
 
 def _stack(config: pytest.Config):
-    from offroad_sim.eval.campaign.spec import stack_from_dict
+    from offroad_sim.rollout.stack import stack_from_dict
 
     raw = {"name": "pytest", "perception": config.getoption("offroad_perception"),
            "hazard_memory": config.getoption("offroad_hazard_memory"),

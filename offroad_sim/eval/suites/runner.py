@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from offroad_sim.errors import InputError
-from offroad_sim.eval.campaign.spec import Stack
 from offroad_sim.eval.suites import criteria
 from offroad_sim.eval.suites.spec import Case, SuiteSpec
 from offroad_sim.io import atomic_write, write_json, write_png
+from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 SIGHT_MIN_PX = 2.0  # an element is in sight once it spans this many pixels across [px]
 _WORKER: dict[str, Any] = {}  # per process: env per camera size, driver per stack key
@@ -43,14 +43,9 @@ def _env(camera_px: int):
 
 
 def _driver(stack: Stack):
-    from offroad_sim.eval.episode import make_driver
-
     key = f"driver/{stack.key}"
     if key not in _WORKER:
-        _WORKER[key] = make_driver(stack.perception, policy=stack.policy, shield=stack.shield,
-                                   hazard_min_confidence=stack.hazard_min_confidence,
-                                   hazard_memory_frames=stack.hazard_memory,
-                                   hazard_needs_rise=stack.hazard_needs_rise)  # fmt: skip
+        _WORKER[key] = make_driver(stack)
     return _WORKER[key]
 
 
@@ -79,7 +74,6 @@ def case_job(job: dict[str, Any]) -> dict[str, Any]:
     """One case (runs in a worker): builds its world, drives it with the stack, measures it."""
     from offroad_sim.control.trail_controller import ControllerConfig
     from offroad_sim.envs.scoring import DecelerationMeter
-    from offroad_sim.eval.episode import run_driver
     from offroad_sim.vehicle import CORRIDOR
     from offroad_sim.world.placement import START_FRONT_S_M, case_world, element_span_s
 
@@ -142,7 +136,6 @@ def run_suite(
     Returns the results document and, per failed case id, the frames to draw.
     """
     from offroad_sim import __version__
-    from offroad_sim.eval.pool import run_jobs
     from offroad_sim.eval.report.stats import wilson
 
     cases = spec.select(quick)
@@ -289,7 +282,7 @@ def failure_picture(case_id: str, message: str, frames: dict[str, dict]) -> np.n
     import cv2
 
     from offroad_sim.classes import colorize
-    from offroad_sim.eval.plots import overlay
+    from offroad_sim.viz.plots import overlay
 
     shot = frames.get("onset") or frames["last"]
     which = "first braking onset" if "onset" in frames else "last frame"

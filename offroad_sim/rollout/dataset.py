@@ -1,4 +1,5 @@
-"""Simulated segmentation datasets in the YCOR layout, recorded by the oracle pilot.
+"""Recording simulated segmentation data sets (``offroad-sim dataset``): the oracle pilot drives
+varied worlds and frames are sampled as it goes. The layout is :mod:`offroad_sim.perception.data.layout`'s.
 
 ``<out>/<split>/iid000000/rgb.png + labels.png`` (YCOR palette colours) and ``<out>/manifest.json``.
 Splits are by world seed: the seed range is cut into train / val / test blocks, so no world is in
@@ -11,12 +12,8 @@ renamed into place at the end: an interrupted run leaves nothing half-written be
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import os
 import shutil
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,12 +27,12 @@ from offroad_sim.control.pilot import Pilot
 from offroad_sim.errors import InputError
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.io import write_json, write_png
-from offroad_sim.perception.segmenter import OracleSegmenter
+from offroad_sim.perception.data.layout import SPLITS, put_in_place, split_seeds, temporary_sibling
+from offroad_sim.perception.runtime.segmenter import OracleSegmenter
 from offroad_sim.sim.simulation import Simulation
 from offroad_sim.sim.texture import ground_texture
 from offroad_sim.world import Pose2, generate_world, load_scenario
 
-SPLITS = ("train", "val", "test")
 SKY_RGB = np.array([0.72, 0.8, 0.9])  # haze colour, as the renderer's fog
 
 
@@ -97,24 +94,6 @@ class Appearance:
         if self.noise_sigma > 0:
             img = img + rng.normal(0.0, self.noise_sigma, img.shape)
         return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
-
-
-def split_seeds(seeds: Sequence[int], val_fraction: float, test_fraction: float) -> dict[str, list[int]]:
-    """Cuts a seed list into disjoint train / val / test blocks (val and test at least one seed each)."""
-    n = len(seeds)
-    if n < 3:
-        raise InputError(f"--seeds: need at least 3 world seeds for train/val/test, got {n}")
-    n_test = max(1, round(n * test_fraction))
-    n_val = max(1, round(n * val_fraction))
-    n_train = n - n_val - n_test
-    if n_train < 1:
-        raise InputError(f"--seeds: {n} seeds leave no training world with these fractions")
-    seeds = list(seeds)
-    return {
-        "train": seeds[:n_train],
-        "val": seeds[n_train : n_train + n_val],
-        "test": seeds[n_train + n_val :],
-    }
 
 
 def _record_world(
@@ -189,7 +168,7 @@ def write_dataset(
     for name in scenarios:
         load_scenario(name)  # fail on a bad scenario before any work
     splits = split_seeds(seeds, val_fraction, test_fraction)
-    tmp = _temporary_sibling(out)
+    tmp = temporary_sibling(out)
     counts = {s: 0 for s in SPLITS}
     pixels = np.zeros(NUM_CLASSES, dtype=np.int64)
     worlds: list[dict[str, Any]] = []
@@ -220,110 +199,7 @@ def write_dataset(
             "worlds": worlds,
         }
         write_json(tmp / "manifest.json", manifest)
-        _put_in_place(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return manifest
-
-
-def _temporary_sibling(out: Path) -> Path:
-    """An empty folder next to ``out`` (made with the umask's permissions) to build a data set in."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0o022)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700
-    return tmp
-
-
-def _put_in_place(tmp: Path, out: Path) -> None:
-    """Renames the finished ``tmp`` to ``out``, replacing an old ``out`` only once ``tmp`` is whole."""
-    old = out.with_name(f".{out.name}.old")
-    if out.exists():
-        os.replace(out, old)  # keep the old data set until the new one is in place
-    os.replace(tmp, out)
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def merge_datasets(
-    sources: Sequence[str | Path], out_dir: str | Path, *, overwrite: bool = False
-) -> dict[str, Any]:
-    """Concatenates recorded data sets split by split into ``out_dir``; returns the new manifest.
-
-    Each split takes the sources' samples in the order given (each source's in its own order),
-    renumbered from ``iid000000``. The manifest lists the sources (path, manifest SHA-256, counts,
-    where their samples start) and their worlds.
-
-    Raises:
-        InputError: fewer than two sources, a source without ``manifest.json``, sources of another
-            frame size or class set, a world (scenario and seed) in two different splits, or an
-            existing ``out_dir`` without ``overwrite``.
-    """
-    out = Path(out_dir)
-    if len(sources) < 2:
-        raise InputError(f"merge-datasets: expected at least two source folders, got {len(sources)}")
-    if out.exists() and not overwrite:
-        raise InputError(f"--out: {out} exists; pass --overwrite to replace it")
-    manifests = []
-    for src in map(Path, sources):
-        path = src / "manifest.json"
-        if not path.is_file():
-            raise InputError(
-                f"{path}: no manifest.json; merge-datasets takes folders written by `offroad-sim dataset`"
-            )
-        manifests.append((src, path.read_bytes()))
-    first = json.loads(manifests[0][1])
-    split_of: dict[tuple[str, int], tuple[str, Path]] = {}
-    for src, raw in manifests:
-        m = json.loads(raw)
-        for key in ("camera", "class_set"):
-            if m.get(key) != first.get(key):
-                raise InputError(
-                    f"{src / 'manifest.json'}: {key} {m.get(key)} differs from {first.get(key)} of {manifests[0][0]}"
-                )
-        for world in m.get("worlds", []):
-            seen = split_of.setdefault((world["scenario"], world["seed"]), (world["split"], src))
-            if seen[0] != world["split"]:
-                raise InputError(f"{src / 'manifest.json'}: world {world['scenario']} seed {world['seed']} is in "
-                                 f"{world['split']} there and in {seen[0]} in {seen[1]}; a world may be in one split only")  # fmt: skip
-    tmp = _temporary_sibling(out)
-    counts = {s: 0 for s in SPLITS}
-    pixels = np.zeros(NUM_CLASSES)
-    listed, worlds, scenarios = [], [], []
-    try:
-        for src, raw in tqdm(manifests, desc="merging data sets", unit="set"):
-            m = json.loads(raw)
-            start = dict(counts)
-            for split in SPLITS:
-                folder = src / split
-                samples = sorted(p for p in folder.iterdir() if p.is_dir() and p.name.startswith("iid")) if folder.is_dir() else []  # fmt: skip
-                for sample in samples:
-                    shutil.copytree(sample, tmp / split / f"iid{counts[split]:06d}")
-                    counts[split] += 1
-            frames = sum(counts.values()) - sum(start.values())
-            pixels += frames * np.asarray(m.get("class_pixel_share", np.zeros(NUM_CLASSES)), dtype=float)
-            worlds += [
-                {**w, "first_index": w["first_index"] + start[w["split"]]} for w in m.get("worlds", [])
-            ]
-            scenarios += [sc for sc in m.get("scenarios", []) if sc not in scenarios]
-            listed.append({"path": str(src), "manifest_sha256": hashlib.sha256(raw).hexdigest(),
-                           "counts": m.get("counts"), "first_index": start})  # fmt: skip
-        manifest = {
-            "format": first["format"],
-            "layout": first["layout"],
-            "scenarios": scenarios,
-            "seeds": {s: sorted({w["seed"] for w in worlds if w["split"] == s}) for s in SPLITS},
-            "camera": first["camera"],
-            "class_set": first["class_set"],
-            "palette": first["palette"],
-            "counts": counts,
-            "class_pixel_share": (pixels / max(pixels.sum(), 1e-12)).tolist(),
-            "merged_from": listed,
-            "worlds": worlds,
-        }
-        write_json(tmp / "manifest.json", manifest)
-        _put_in_place(tmp, out)
+        put_in_place(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -9,9 +9,9 @@ import numpy as np
 
 from offroad_sim.classes import CLASS_NAMES, NUM_CLASSES, colorize
 from offroad_sim.errors import InputError
-from offroad_sim.eval.plots import depth_colormap, overlay, world_map
 from offroad_sim.io import save_figure, write_json, write_npy, write_png
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
+from offroad_sim.viz.plots import depth_colormap, overlay, world_map
 from offroad_sim.world import Pose2, Scenario, generate_world
 
 

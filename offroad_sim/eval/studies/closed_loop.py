@@ -65,7 +65,7 @@ def checkpoints_of(items: list[str], train_runs: list[str]) -> list[tuple[str, s
 
 
 def _offline_job(job: dict[str, Any]) -> dict[str, Any]:
-    from offroad_sim.perception.evaluate import evaluate_segmenter
+    from offroad_sim.perception.metrics.evaluate import evaluate_segmenter
 
     m = evaluate_segmenter(job["path"], job["data"], job["out"], split=job["split"], progress=False)
     return {"metrics_file": str(Path(job["out"]) / "metrics.json"), "miou": m["miou"]}
@@ -148,7 +148,7 @@ def correlations(
 def _plots(out: Path, table: list[dict[str, Any]], corr: dict, offline_keys: list[str]) -> list[str]:
     import matplotlib.pyplot as plt
 
-    from offroad_sim.eval import plots  # noqa: F401  (sets the Agg backend)
+    from offroad_sim.viz import plots  # noqa: F401  (sets the Agg backend)
 
     shown = ["miou", "ece", "path_confidence_above_99_7", "iou_obstacle"]
     shown = [k for k in shown if k in offline_keys]
@@ -253,9 +253,9 @@ def study_closed_loop(
 ) -> dict[str, Any]:
     """Runs (or completes) the study into ``out`` and returns ``study.json``'s content."""
     from offroad_sim.eval.campaign.runner import read_run, run_campaign_dir
-    from offroad_sim.eval.campaign.spec import CampaignSpec, Stack
-    from offroad_sim.eval.pool import run_jobs
+    from offroad_sim.eval.campaign.spec import CampaignSpec
     from offroad_sim.eval.report.stats import poisson_rate, wilson
+    from offroad_sim.rollout import Stack, run_jobs
     from offroad_sim.world import load_scenario
 
     out = Path(out)

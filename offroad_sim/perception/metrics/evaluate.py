@@ -1,6 +1,6 @@
 """Evaluation of a segmentation checkpoint on a data split (``offroad-sim eval-seg``).
 
-The model runs through the pilot's own code path (:class:`offroad_sim.perception.inference.TorchSegmenter`,
+The model runs through the pilot's own code path (:class:`offroad_sim.perception.runtime.torch_runtime.TorchSegmenter`,
 batch 1, at the checkpoint's input size) over every frame of the split; ground truth is converted to
 the checkpoint's class set and pixels labelled 255 are left out. ``metrics.json`` holds:
 
@@ -32,7 +32,8 @@ import numpy as np
 from tqdm import tqdm
 
 from offroad_sim.io import save_figure, write_json
-from offroad_sim.perception.inference import TorchSegmenter, load_segmenter
+from offroad_sim.perception.data.datasets import convert_labels, load_split, path_class_ids
+from offroad_sim.perception.data.palettes import IGNORE_INDEX
 from offroad_sim.perception.metrics import (
     CONFIDENCE_BAND_COLORS,
     CONFIDENCE_BAND_NAMES,
@@ -50,8 +51,8 @@ from offroad_sim.perception.metrics import (
     softmax,
     summarize_path_confidence,
 )
-from offroad_sim.perception.palettes import IGNORE_INDEX
-from offroad_sim.perception.torch_data import convert_labels, load_split, path_class_ids
+from offroad_sim.perception.runtime.load import load_segmenter
+from offroad_sim.perception.runtime.torch_runtime import TorchSegmenter
 
 METRICS_FILE = "metrics.json"
 TEMPERATURE_PIXELS = 200_000  # validation pixels the temperature is fitted on (fixed random subsample)

@@ -24,11 +24,11 @@ from typing import Any
 from tqdm import tqdm
 
 from offroad_sim.io import atomic_write, save_figure, write_json
-from offroad_sim.perception.augment import PAPER_PRESETS, get_preset
-from offroad_sim.perception.evaluate import evaluate_segmenter
+from offroad_sim.perception.data.augment import PAPER_PRESETS, get_preset
+from offroad_sim.perception.data.palettes import ycor_dataset
 from offroad_sim.perception.metrics import plot_path_confidence_boxplot
-from offroad_sim.perception.palettes import ycor_dataset
-from offroad_sim.perception.train import STATE_FILE, TrainConfig, TrainResult, train_segmenter
+from offroad_sim.perception.metrics.evaluate import evaluate_segmenter
+from offroad_sim.perception.training.train import STATE_FILE, TrainConfig, TrainResult, train_segmenter
 
 ATTENTION_MODELS: tuple[str, str] = ("baseline_fcn", "attention_fcn")
 
@@ -99,7 +99,7 @@ def study_augmentation(
             training samples of the preset with the fewest samples per image (``crop``: 6).
         batch_size: samples per step.
         lr: learning rate.
-        size: training crop side (px), see :func:`offroad_sim.perception.torch_data.sample_geometry`.
+        size: training crop side (px), see :func:`offroad_sim.perception.data.datasets.sample_geometry`.
         class_set: class set trained and scored.
         seed: seed of every run.
         threads: torch intra-op threads.

@@ -6,7 +6,7 @@ normalisation ``(rgb / 255 - mean) / std``, the network, and then three outputs:
 
 * ``logits`` (1, C, H, W) float32, checkpoint class order;
 * ``probabilities`` (1, H, W, C) float32, the softmax over classes, already channels-last;
-* ``labels`` (1, H, W) uint8 YCOR ids (arg-max class mapped by :func:`~.inference.ycor_ids`);
+* ``labels`` (1, H, W) uint8 YCOR ids (arg-max class mapped by :func:`~.torch_runtime.ycor_ids`);
 * ``confidence`` (1, H, W) float32, the largest probability (what ``Segmentation.confidence`` would
   compute from the probabilities, bit for bit, at a twentieth of numpy's cost).
 
@@ -33,9 +33,9 @@ The session runs float32 with ONNX Runtime's full graph optimisation, sequential
 calls, so they leave the cores to the simulator in a closed loop. Outputs for one input are the same
 on every call.
 
-``python -m offroad_sim.perception.runtime export --checkpoint DIR`` writes ``DIR/model.onnx``;
-``python -m offroad_sim.perception.runtime latency`` times torch and ONNX Runtime in one process;
-``python -m offroad_sim.perception.runtime miou --data DATA`` scores both runtimes' ``predict``.
+``offroad-sim export-seg --onnx`` writes ``model.onnx`` beside a checkpoint;
+``python -m offroad_sim.eval.bench_segmenter latency`` times torch and ONNX Runtime in one process;
+``python -m offroad_sim.eval.bench_segmenter miou --data DATA`` scores both runtimes' ``predict``.
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ import io
 import json
 import os
 import warnings
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -55,11 +55,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from offroad_sim.io import atomic_write
-from offroad_sim.perception.checkpoint import CheckpointError
-from offroad_sim.perception.torch_data import Normalization
-
-if TYPE_CHECKING:
-    from offroad_sim.perception.inference import TorchSegmenter
+from offroad_sim.perception.data.datasets import Normalization, resize_image
+from offroad_sim.perception.runtime.checkpoint import CheckpointError
+from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.perception.runtime.torch_runtime import (
+    TorchSegmenter,
+    _check_frame,
+    _CheckpointSegmenter,
+    load_torch_segmenter,
+)
 
 ONNX_FILE = "model.onnx"
 EXPORT_VERSION = 3  # bump when the exported graph changes (invalidates cached and shipped graphs)
@@ -255,9 +259,7 @@ def export_onnx(checkpoint: str | Path, out: str | Path | None = None) -> Path:
     Raises:
         CheckpointError: unusable checkpoint, failed export, or a graph that disagrees with torch.
     """
-    from offroad_sim.perception.inference import load_segmenter
-
-    segmenter = load_segmenter(checkpoint, runtime="torch")
+    segmenter = load_torch_segmenter(checkpoint)
     graph = export_graph(segmenter)
     check_graph(OnnxSession(graph, torch.get_num_threads()), segmenter)
     target = Path(out) if out is not None else segmenter.path / ONNX_FILE
@@ -274,193 +276,77 @@ def nearest_exact_index(source: int, size: int) -> np.ndarray:
     return picked
 
 
-def rendered_frame(scenario: str = "trail_easy", seed: int = 0, size: int = 128) -> np.ndarray:
-    """The frame ``offroad-sim bench`` segments: a (size x size) camera view, baked shadows, 20 m along
-    the trail of the scenario's world ``seed`` (rendered; set ``MUJOCO_GL``)."""
-    from offroad_sim.sim.simulation import Simulation, camera_spec_for
-    from offroad_sim.world import Pose2, generate_world
+@dataclass(frozen=True, eq=False)
+class RuntimeSegmentation(Segmentation):
+    """A :class:`~.segmenter.Segmentation` that comes with its confidence map.
 
-    world = generate_world(scenario, seed)
-    sim = Simulation(world, camera_spec_for(world, size, size))
-    try:
-        sim.reset(Pose2(*world.trail.point_at(20.0)))
-        return np.array(sim.render_front(depth=False, labels=False).rgb)
-    finally:
-        sim.close()
-
-
-def _cpu_busy_s() -> float | None:
-    """CPU seconds spent busy by the whole machine so far (Linux ``/proc/stat``), or None."""
-    try:
-        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]
-    except OSError:
-        return None
-    ticks = [int(v) for v in fields]
-    return (sum(ticks) - ticks[3] - ticks[4]) / os.sysconf("SC_CLK_TCK")  # minus idle and iowait
-
-
-def wait_for_quiet(max_busy_cores: float = 0.15, window_s: float = 0.5, timeout_s: float = 120.0) -> bool:
-    """Waits until the machine is nearly idle (under ``max_busy_cores`` busy over ``window_s``, this
-    process included); returns False when ``timeout_s`` passed first or the load cannot be read."""
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        before = _cpu_busy_s()
-        time.sleep(window_s)
-        after = _cpu_busy_s()
-        if before is None or after is None:
-            return False
-        if (after - before) / window_s < max_busy_cores:
-            return True
-    return False
-
-
-def compare_latency(
-    checkpoint: str | Path = "default",
-    frame: np.ndarray | None = None,
-    *,
-    rounds: int = 6,
-    block: int = 10,
-    pause_s: float = 0.4,
-    quiet: bool = True,
-) -> dict:
-    """Median ``predict`` time (ms) of each runtime on one frame, measured in one process.
-
-    The runtimes take turns in blocks of ``block`` timed calls (after 2 untimed ones), ``rounds``
-    times, with a pause before each block so that the previous runtime's worker threads (torch's
-    OpenMP threads and a spinning ONNX Runtime pool busy-wait for a while after a call) have gone
-    idle; with ``quiet`` each block also waits (up to 2 min) until the machine is idle, for
-    :func:`wait_for_quiet` (a shared machine). Torch runs with its current thread count. Returns ``{"frame_px", "torch_threads", "rounds",
-    "block", "runtimes": {name: {"median_ms", "p10_ms", "p90_ms", "ratio_vs_torch", "labels_equal",
-    "max_prob_diff"}}}``; the last two compare the runtime's output with torch's on that frame.
+    Attributes:
+        max_probability: (H, W) float32, ``probabilities.max(axis=-1)`` (computed with them), returned
+            by ``confidence``.
     """
-    import time
 
-    from offroad_sim.perception.inference import OnnxSegmenter, load_segmenter
+    max_probability: np.ndarray | None = None
 
-    frame = rendered_frame() if frame is None else frame
-    torch_seg = load_segmenter(checkpoint, runtime="torch")
-    options = {"torch": torch_seg}
-    for threads in (1, 2):
-        options[f"onnx_threads{threads}"] = OnnxSegmenter.from_torch(torch_seg, threads)
-    spinning = OnnxSegmenter.from_torch(torch_seg, 2)
-    spinning.session = OnnxSession(spinning.onnx_path or export_graph(torch_seg), 2, spin=True)
-    options["onnx_threads2_spin"] = spinning
-
-    times: dict[str, list[float]] = {name: [] for name in options}
-    quiet_blocks = 0
-    for _ in range(rounds):
-        for name, segmenter in options.items():
-            time.sleep(pause_s)
-            quiet_blocks += bool(quiet) and wait_for_quiet()
-            for _ in range(2):
-                segmenter.predict(frame)
-            for _ in range(block):
-                start = time.perf_counter()
-                segmenter.predict(frame)
-                times[name].append(1000.0 * (time.perf_counter() - start))
-    reference = torch_seg.predict(frame)
-    base = float(np.median(times["torch"]))
-    table = {}
-    for name, segmenter in options.items():
-        out = segmenter.predict(frame)
-        median = float(np.median(times[name]))
-        table[name] = {
-            "median_ms": median,
-            "p10_ms": float(np.percentile(times[name], 10)),
-            "p90_ms": float(np.percentile(times[name], 90)),
-            "ratio_vs_torch": median / base,
-            "labels_equal": float((out.labels == reference.labels).mean()),
-            "max_prob_diff": float(np.abs(out.probabilities - reference.probabilities).max()),
-        }
-    return {
-        "checkpoint": str(torch_seg.path),
-        "frame_px": list(frame.shape[:2]),
-        "torch_threads": torch.get_num_threads(),
-        "rounds": rounds,
-        "block": block,
-        "blocks_after_an_idle_wait": f"{quiet_blocks} of {rounds * len(options)}",
-        "runtimes": table,
-    }
+    @property
+    def confidence(self) -> np.ndarray | None:
+        """(H, W) max softmax probability, or None."""
+        return super().confidence if self.max_probability is None else self.max_probability
 
 
-def compare_miou(checkpoint: str | Path, data_dir: str | Path, split: str = "test") -> dict:
-    """mIoU of each runtime's ``predict`` over a data split, and how far the two runtimes' outputs differ.
+class OnnxSegmenter(_CheckpointSegmenter):
+    """A checkpoint run by ONNX Runtime , batch 1, float32, CPU.
 
-    Each frame goes through :meth:`~.inference.TorchSegmenter.predict` and
-    :meth:`~.inference.OnnxSegmenter.predict`; the predicted class is the arg-max of the probabilities
-    (checkpoint order; for a YCOR model the same as ``labels``), scored like ``eval-seg`` against the
-    ground truth in the checkpoint's class set, labels 255 left out. Returns ``{"checkpoint", "split",
-    "num_images", "labelled_pixels", "miou": {runtime: value}, "labels_equal", "max_prob_diff"}``.
+    The same attributes, ``logits`` and ``predict`` as :class:`TorchSegmenter` (no ``model``), plus:
+
+    Attributes:
+        runtime: ``"onnx"``.
+        session: the :class:`OnnxSession`.
+        onnx_path: the ``.onnx`` file the graph was read from or cached to (None: in memory only).
+        threads: ONNX Runtime intra-op threads.
     """
-    from offroad_sim.perception.inference import load_segmenter
-    from offroad_sim.perception.metrics import confusion_matrix, mean_iou
-    from offroad_sim.perception.palettes import IGNORE_INDEX
-    from offroad_sim.perception.torch_data import convert_labels, load_split
 
-    segmenters = {name: load_segmenter(checkpoint, runtime=name) for name in ("torch", "onnx")}
-    num_classes = segmenters["torch"].class_set.num_classes
-    data = load_split(data_dir, split)
-    truth = convert_labels(data.labels, segmenters["torch"].class_set)
-    cm = {name: np.zeros((num_classes, num_classes), dtype=np.int64) for name in segmenters}
-    equal, pixels, diff = 0, 0, 0.0
-    for rgb, lab in zip(data.images, truth, strict=True):
-        out = {name: seg.predict(rgb) for name, seg in segmenters.items()}
-        for name, seg in out.items():
-            cm[name] += confusion_matrix(lab, seg.probabilities.argmax(axis=-1), num_classes, IGNORE_INDEX)
-        equal += int((out["torch"].labels == out["onnx"].labels).sum())
-        pixels += lab.size
-        diff = max(diff, float(np.abs(out["torch"].probabilities - out["onnx"].probabilities).max()))
-    return {
-        "checkpoint": str(segmenters["torch"].path),
-        "split": split,
-        "num_images": len(data),
-        "labelled_pixels": int(cm["torch"].sum()),
-        "miou": {name: mean_iou(m) for name, m in cm.items()},
-        "labels_equal": equal / pixels,
-        "max_prob_diff": diff,
-    }
+    runtime = "onnx"
 
+    def __init__(self, session: OnnxSession, meta: dict, path: Path, onnx_path: Path | None = None) -> None:
+        super().__init__(meta, path)
+        if session.input_size != self.input_size:
+            raise CheckpointError(
+                f"{path}: ONNX graph input {session.input_size} != input_size {self.input_size}"
+            )
+        self.session = session
+        self.onnx_path = onnx_path
+        self.threads = session.threads
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m offroad_sim.perception.runtime {latency,miou,export}`` (see ``--help``)."""
-    import argparse
+    @classmethod
+    def from_torch(cls, segmenter: TorchSegmenter, threads: int | None = None) -> OnnxSegmenter:
+        """The ONNX twin of a loaded checkpoint (graph from the folder, the cache or a fresh, checked export).
 
-    parser = argparse.ArgumentParser(
-        prog="python -m offroad_sim.perception.runtime",
-        description="ONNX Runtime for segmentation checkpoints: export a graph, time or score both runtimes.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("latency", help="median predict ms of torch and ONNX Runtime, one process")
-    p.add_argument("--checkpoint", default="default")
-    p.add_argument("--rounds", type=int, default=6)
-    p.add_argument("--block", type=int, default=10)
-    p.add_argument(
-        "--no-quiet", action="store_true", help="do not wait for an idle machine before each block"
-    )
-    p = sub.add_parser("miou", help="mIoU of torch's and ONNX Runtime's predict on a data split")
-    p.add_argument("--checkpoint", default="default")
-    p.add_argument("--data", required=True)
-    p.add_argument("--split", default="test")
-    p = sub.add_parser(
-        "export", help="write a checkpoint's checked ONNX graph (default: CHECKPOINT/model.onnx)"
-    )
-    p.add_argument("--checkpoint", required=True)
-    p.add_argument("--out", default=None)
-    args = parser.parse_args(argv)
-    if args.command == "export":
-        print(f"wrote {export_onnx(args.checkpoint, args.out)}")
-        return 0
-    if args.command == "miou":
-        result = compare_miou(args.checkpoint, args.data, args.split)
-    else:
-        result = compare_latency(
-            args.checkpoint, rounds=args.rounds, block=args.block, quiet=not args.no_quiet
-        )
-    print(json.dumps(result, indent=2))
-    return 0
+        Raises:
+            CheckpointError: the export failed or its graph disagrees with torch.
+        """
+        session, onnx_path = onnx_model(segmenter, torch.get_num_threads() if threads is None else threads)
+        return cls(session, segmenter.meta, segmenter.path, onnx_path)
 
+    def _run(self, rgb: np.ndarray, outputs: tuple[str, ...]) -> list[np.ndarray]:
+        """Outputs at the frame's own size (nearest-exact, as the torch path resizes its logits)."""
+        rgb = _check_frame(rgb)
+        size = rgb.shape[:2]
+        values = self.session.run(resize_image(rgb, self.input_size), outputs)
+        if size == self.input_size:
+            return values
+        rows = nearest_exact_index(self.input_size[0], size[0])[:, None]
+        cols = nearest_exact_index(self.input_size[1], size[1])[None, :]
+        return [
+            v[:, rows, cols] if name == "logits" else v[rows, cols]
+            for name, v in zip(outputs, values, strict=True)
+        ]
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+    def logits(self, rgb: np.ndarray) -> np.ndarray:
+        """(C, H, W) float32 logits, checkpoint class order, for an (H, W, 3) uint8 RGB frame."""
+        return self._run(rgb, ("logits",))[0]
+
+    def predict(self, rgb: np.ndarray) -> Segmentation:
+        """Labels (H, W) uint8 in YCOR ids and probabilities (H, W, C) float32 in checkpoint order (and
+        their maximum, the ``confidence``, from the graph)."""
+        probs, labels, confidence = self._run(rgb, ("probabilities", "labels", "confidence"))
+        return RuntimeSegmentation(labels=labels, probabilities=probs, max_probability=confidence)

@@ -5,7 +5,7 @@ A data folder (written by ``offroad-sim dataset`` or a YCOR download) holds
 ``test`` and, for simulator data, ``<root>/manifest.json``. :func:`load_split` reads one split into
 uint8 arrays (frames of one split must share one size); :class:`SegmentationDataset` serves training
 samples from it: labels converted to a class set (255 stays "ignore"), an optional augmentation
-preset of the augmentation paper (:mod:`offroad_sim.perception.augment`; the six-crop presets turn
+preset of the augmentation paper (:mod:`offroad_sim.perception.data.augment`; the six-crop presets turn
 each frame into several samples, expanded on demand and deterministic in the seed) and per-channel
 normalisation.
 
@@ -27,8 +27,8 @@ import torch
 from torch.utils.data import Dataset
 
 from offroad_sim.classes import CLASS_SETS, TRAIL_CLASSES, ClassSet
-from offroad_sim.perception.augment import Augmenter, crop_boxes, get_preset
-from offroad_sim.perception.palettes import IGNORE_INDEX, ycor_dataset
+from offroad_sim.perception.data.augment import Augmenter, crop_boxes, get_preset
+from offroad_sim.perception.data.palettes import IGNORE_INDEX, ycor_dataset
 
 MANIFEST_FILE = "manifest.json"
 NO_AUGMENTATION = "none"
@@ -203,7 +203,7 @@ def sample_geometry(frame_size: tuple[int, int], augment: str, size: int | None)
 
     Args:
         frame_size: (height, width) of the data frames (px).
-        augment: a preset of :data:`offroad_sim.perception.augment.PRESETS` (``none`` and ``mirror_hsv``:
+        augment: a preset of :data:`offroad_sim.perception.data.augment.PRESETS` (``none`` and ``mirror_hsv``:
             whole frames).
         size: cropping presets: side of the square crops after resizing (default: their native side,
             no resizing); ``none``: height the frames are resized to, keeping the aspect ratio (default:
@@ -232,7 +232,7 @@ class SegmentationDataset(Dataset):
     """Training samples of one split: ``(image (3, h, w) float32 normalised, labels (h, w) int64)``.
 
     Sample ``k`` is augmented variant ``k % samples_per_image`` of frame ``k // samples_per_image``;
-    the augmenter is seeded by ``(seed, frame index)`` (:class:`~offroad_sim.perception.augment.Augmenter`),
+    the augmenter is seeded by ``(seed, frame index)`` (:class:`~offroad_sim.perception.data.augment.Augmenter`),
     so samples are fixed across epochs and runs, as for the paper's offline augmentation. Variants are
     expanded on demand (a few ms per frame), so memory holds only the frames.
 

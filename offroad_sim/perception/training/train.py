@@ -8,7 +8,7 @@ weights (and input normalisation) of an earlier checkpoint of the same architect
 
 Every epoch writes, each file atomically, into the output folder:
 
-* ``model.safetensors`` + ``model.json``: the checkpoint (:func:`offroad_sim.perception.checkpoint.save_checkpoint`)
+* ``model.safetensors`` + ``model.json``: the checkpoint (:func:`offroad_sim.perception.runtime.checkpoint.save_checkpoint`)
   with the training configuration, data manifest hash and measured metrics (per-epoch history, final
   validation metrics);
 * ``train_state.pt``: weights, optimiser state, RNG state, epoch and history, for ``--resume``;
@@ -18,7 +18,7 @@ Every epoch writes, each file atomically, into the output folder:
 Metrics per epoch: the train loss and mIoU are accumulated over the (augmented) training samples of
 the epoch as the model saw them (train mode); validation (and any ``monitor_splits``) runs the model in
 eval mode on whole frames at the checkpoint's input size, exactly as the pilot does
-(:func:`offroad_sim.perception.inference.forward_frames`), scored at the labels' resolution.
+(:func:`offroad_sim.perception.runtime.torch_runtime.forward_frames`), scored at the labels' resolution.
 
 Determinism: the model initialisation and dropout draw from ``torch.manual_seed(seed)``, the sample
 order of epoch ``e`` from a generator seeded with ``(seed, e)``, the augmentation from ``(seed, frame)``,
@@ -44,13 +44,8 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from offroad_sim.io import atomic_write, save_figure, write_json
-from offroad_sim.perception.augment import get_preset
-from offroad_sim.perception.checkpoint import check_state_dict, load_checkpoint, save_checkpoint
-from offroad_sim.perception.inference import forward_frames
-from offroad_sim.perception.metrics import SegmentationMetrics, confusion_matrix
-from offroad_sim.perception.models import MODEL_NAMES, build, count_parameters
-from offroad_sim.perception.palettes import IGNORE_INDEX
-from offroad_sim.perception.torch_data import (
+from offroad_sim.perception.data.augment import get_preset
+from offroad_sim.perception.data.datasets import (
     NO_AUGMENTATION,
     Normalization,
     SegmentationDataset,
@@ -60,6 +55,11 @@ from offroad_sim.perception.torch_data import (
     load_split,
     manifest_hash,
 )
+from offroad_sim.perception.data.palettes import IGNORE_INDEX
+from offroad_sim.perception.metrics import SegmentationMetrics, confusion_matrix
+from offroad_sim.perception.models import MODEL_NAMES, build, count_parameters
+from offroad_sim.perception.runtime.checkpoint import check_state_dict, load_checkpoint, save_checkpoint
+from offroad_sim.perception.runtime.torch_runtime import forward_frames
 
 # FCN paper, section 3.4: up-weight the two trail classes; classes not listed weigh 1.0.
 DEFAULT_CLASS_WEIGHTS: tuple[tuple[str, float], ...] = (
@@ -95,7 +95,7 @@ class TrainConfig:
         batch_size: samples per optimisation step.
         lr: AdamW learning rate.
         weight_decay: AdamW weight decay.
-        size: training sample side (px), see :func:`offroad_sim.perception.torch_data.sample_geometry`.
+        size: training sample side (px), see :func:`offroad_sim.perception.data.datasets.sample_geometry`.
         class_set: ``ycor8`` or ``fcn6``.
         seed: seed of initialisation, sample order, dropout and augmentation.
         class_weights: (class name, weight) pairs of the loss; unlisted classes weigh 1.0.

@@ -1,0 +1,261 @@
+"""A *stack*: the named, hashable driver configuration that drive, evaluate, campaigns, suites,
+studies and training all drive with, and the one function that turns it into a driver.
+
+A stack is the perception (``oracle``, ``default`` or a checkpoint folder), the pilot's settings
+(hazard confidence gate, hazard memory, rise test), the camera size and, optionally, a trained
+policy with or without the braking shield. Its ``key`` hashes the settings (not the name), and a
+policy stack's key includes the SHA-256 of the policy's weights, so rows driven by a policy
+retrained in place never pass for the new one's.
+
+Drivers other than the pilot *register* by kind (:func:`register_driver`, or an entry point in the
+``offroad_sim.drivers`` group); the trained policies of :mod:`offroad_sim.learn` register as
+``policy``. This layer never imports the layers above it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
+from offroad_sim.errors import InputError
+from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
+from offroad_sim.rollout.driver import Driver
+from offroad_sim.rollout.pilot import PilotDriver
+from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
+
+STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "hazard_needs_rise", "camera_px",
+              "policy", "shield"}  # fmt: skip
+DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
+
+# A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
+DriverFactory = Callable[["Stack", TraversabilityConfig, "HazardMemoryConfig | None"], Driver]
+_FACTORIES: dict[str, DriverFactory] = {}
+
+
+@dataclass(frozen=True)
+class Stack:
+    """A named driver configuration: the pilot, or a trained policy, on a segmenter, with its settings.
+
+    Attributes:
+        name: unique within a campaign.
+        perception: ``oracle``, ``default`` or a checkpoint folder.
+        hazard_memory: views a hazard needs before the pilot (or the shield) brakes (None: default).
+        hazard_min_confidence: the pilot's (or the shield's) hazard confidence gate (None: default).
+        camera_px: forward camera size [px].
+        policy: a policy folder or ``default`` drives instead of the pilot (None: the pilot).
+        shield: the braking shield guards the policy.
+        hazard_needs_rise: predicted hazards brake only where depth shows them rising
+            (``TraversabilityConfig.hazard_needs_rise``).
+    """
+
+    name: str
+    perception: str = "oracle"
+    hazard_memory: int | None = None
+    hazard_min_confidence: float | None = None
+    camera_px: int = 128
+    policy: str | None = None
+    shield: bool = False
+    hazard_needs_rise: bool = False
+
+    def settings(self) -> dict[str, Any]:
+        """Everything that changes how the stack drives (the name does not). A pilot stack leaves
+        out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
+        out = {k: v for k, v in asdict(self).items() if k != "name"}
+        if not self.hazard_needs_rise:  # so that stacks without it keep the keys they had
+            del out["hazard_needs_rise"]
+        if self.policy is None and not self.shield:
+            del out["policy"], out["shield"]
+        else:  # the weights, not only the path: a policy retrained in place is another stack
+            out["policy_sha256"] = _policy_digest(self.policy)
+        return out
+
+    @property
+    def key(self) -> str:
+        """Short SHA-256 of :meth:`settings`."""
+        return hashlib.sha256(json.dumps(self.settings(), sort_keys=True).encode()).hexdigest()[:16]
+
+    def traversability(self) -> TraversabilityConfig:
+        """The pilot's (or the shield's) traversability settings (see :func:`pilot_config`)."""
+        return pilot_config(self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise)
+
+    def memory(self) -> HazardMemoryConfig | None:
+        """The pilot's (or the shield's) hazard memory (see :func:`hazard_memory_config`)."""
+        return hazard_memory_config(self.hazard_memory)
+
+    def record(self) -> dict[str, Any]:
+        """What an episode's score records of the stack that drove it."""
+        return {"perception": self.perception, "policy": self.policy, "shield": self.shield,
+                **pilot_settings(self.traversability(), self.memory())}  # fmt: skip
+
+
+def _policy_digest(policy: str | None) -> str | None:
+    """SHA-256 (16 hex digits) of a policy folder's ``model.zip``, or None when it is absent."""
+    if policy is None:
+        return None
+    path = policy_dir(policy) / POLICY_MODEL_FILE
+    if not path.is_file():
+        return None
+    stat = path.stat()
+    return _file_digest(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, _mtime_ns: int, _size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def pilot_config(
+    hazard_min_confidence: float | None = None, *, hazard_needs_rise: bool = False
+) -> TraversabilityConfig:
+    """The pilot's traversability settings, with the hazard confidence gate replaced if given and,
+    with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
+    (``TraversabilityConfig.hazard_needs_rise``).
+
+    Raises:
+        InputError: a gate outside [0, 1].
+    """
+    config = DEFAULT_CONFIG
+    if hazard_min_confidence is not None:
+        if not 0.0 <= hazard_min_confidence <= 1.0:
+            raise InputError(
+                f"--hazard-min-confidence: expected a number in [0, 1], got {hazard_min_confidence!r}"
+            )
+        config = dataclasses.replace(config, hazard_min_confidence=float(hazard_min_confidence))
+    if hazard_needs_rise:
+        config = dataclasses.replace(config, hazard_needs_rise=True)
+    return config
+
+
+def hazard_memory_config(frames: int | None = None) -> HazardMemoryConfig | None:
+    """The pilot's hazard memory: the default one for None, none for 0, else one confirming after
+    ``frames`` views.
+
+    Raises:
+        InputError: a negative frame count.
+    """
+    if frames is None:
+        return DEFAULT_HAZARD_MEMORY
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise InputError(f"--hazard-memory: expected a whole number of frames >= 0, got {frames!r}")
+    if frames == 0:
+        return None
+    return dataclasses.replace(
+        DEFAULT_HAZARD_MEMORY,
+        confirm_frames=frames,
+        max_evidence=max(frames, DEFAULT_HAZARD_MEMORY.max_evidence),
+    )
+
+
+def pilot_settings(config: TraversabilityConfig, memory: HazardMemoryConfig | None) -> dict[str, Any]:
+    """The pilot settings recorded in scores and campaign summaries."""
+    return {
+        "hazard_min_confidence": config.hazard_min_confidence,
+        "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
+        "hazard_needs_rise": config.hazard_needs_rise,
+    }
+
+
+def register_driver(kind: str, factory: DriverFactory) -> None:
+    """Makes ``factory(stack, config, memory)`` the driver of stacks of ``kind`` (``policy``: stacks
+    with a policy). Registered factories win over entry points of the same kind."""
+    _FACTORIES[kind] = factory
+
+
+def driver_factory(kind: str) -> DriverFactory:
+    """The factory registered for ``kind``, else the ``offroad_sim.drivers`` entry point of that name.
+
+    Raises:
+        InputError: nothing provides ``kind``.
+    """
+    if kind not in _FACTORIES:
+        found = [ep for ep in metadata.entry_points(group=DRIVER_GROUP) if ep.name == kind]
+        if not found:
+            raise InputError(
+                f"no driver of kind {kind!r} is registered (entry-point group {DRIVER_GROUP}); "
+                "is offroad-sim installed (pip install -e .)?"
+            )
+        _FACTORIES[kind] = found[0].load()
+    return _FACTORIES[kind]
+
+
+def make_driver(stack: Stack) -> Driver:
+    """THE stack -> driver resolution: the pilot on the stack's perception with its settings, or the
+    registered ``policy`` driver (a trained policy, optionally with the braking shield, whose hazard
+    test takes the pilot's settings).
+
+    Raises:
+        InputError: ``shield`` without a policy, a bad pilot setting or policy folder.
+    """
+    config, memory = stack.traversability(), stack.memory()
+    if stack.policy is None:
+        if stack.shield:
+            raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
+        return PilotDriver(stack.perception, config, memory)
+    return driver_factory("policy")(stack, config, memory)
+
+
+def _fail(error: type[InputError], source: str, key: str, message: str) -> InputError:
+    return error(f"{source}: {key}: {message}")
+
+
+def stack_from_dict(
+    raw: Any, source: str = "stack", *, where: str = "stack", error: type[InputError] = InputError
+) -> Stack:
+    """Validates one stack mapping (the keys of :data:`STACK_KEYS`); errors name ``source`` (the
+    file) and ``where`` (e.g. ``stacks[2]``) with the key, and are of class ``error``."""
+    if not isinstance(raw, dict):
+        raise _fail(error, source, where, f"expected a mapping with keys {sorted(STACK_KEYS)}, got {raw!r}")
+    unknown = set(raw) - STACK_KEYS
+    if unknown:
+        raise _fail(error, source, f"{where}.{sorted(unknown)[0]}",
+                    f"unknown key; allowed: {', '.join(sorted(STACK_KEYS))}")  # fmt: skip
+    name = raw.get("name")
+    if not isinstance(name, str) or not name or "/" in name:
+        raise _fail(error, source, f"{where}.name", f"expected a non-empty name without '/', got {name!r}")
+    perception = raw.get("perception", "oracle")
+    if not isinstance(perception, str) or (
+        perception not in ("oracle", "default") and not Path(perception).is_dir()
+    ):
+        raise _fail(error, source, f"{where}.perception",
+                    f"expected oracle, default or a checkpoint folder, got {perception!r}")  # fmt: skip
+    memory = raw.get("hazard_memory")
+    if memory is not None and (isinstance(memory, bool) or not isinstance(memory, int) or memory < 0):
+        raise _fail(error, source, f"{where}.hazard_memory",
+                    f"expected a whole number of frames >= 0, got {memory!r}")  # fmt: skip
+    gate = raw.get("hazard_min_confidence")
+    if gate is not None and (
+        isinstance(gate, bool) or not isinstance(gate, (int, float)) or not 0 <= gate <= 1
+    ):
+        raise _fail(
+            error, source, f"{where}.hazard_min_confidence", f"expected a number in [0, 1], got {gate!r}"
+        )
+    px = raw.get("camera_px", 128)
+    if isinstance(px, bool) or not isinstance(px, int) or not 16 <= px <= 1024:
+        raise _fail(error, source, f"{where}.camera_px",
+                    f"expected a whole number of pixels in 16..1024, got {px!r}")  # fmt: skip
+    policy = raw.get("policy")
+    if policy is not None and (
+        not isinstance(policy, str) or (policy != "default" and not Path(policy).is_dir())
+    ):
+        raise _fail(error, source, f"{where}.policy", f"expected default or a policy folder, got {policy!r}")
+    shield = raw.get("shield", False)
+    if not isinstance(shield, bool):
+        raise _fail(error, source, f"{where}.shield", f"expected true or false, got {shield!r}")
+    if shield and policy is None:
+        raise _fail(error, source, f"{where}.shield", "the braking shield guards a policy: give policy too")
+    needs_rise = raw.get("hazard_needs_rise", False)
+    if not isinstance(needs_rise, bool):
+        raise _fail(
+            error, source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}"
+        )
+    return Stack(
+        name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise
+    )

@@ -103,7 +103,8 @@ def _cmd_regress(args: argparse.Namespace) -> int:
     raw = {"name": args.stack_name or default_name, "perception": args.perception,
            "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
            "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
-           "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise}  # fmt: skip
+           "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise, "rig": args.rig,
+           "latency_ms": args.latency_ms}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
@@ -144,10 +145,12 @@ def _stack(args: argparse.Namespace):
     into a driver, naming the flag)."""
     from offroad_sim.rollout.stack import Stack
 
-    return Stack(
+    stack = Stack(
         "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
-        getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise,
+        getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise, args.rig, args.latency_ms,
     )  # fmt: skip
+    stack.sensor_rig()  # a bad --rig or --latency-ms fails here, naming it
+    return stack
 
 
 def _seed_range(text: str) -> range:
@@ -382,11 +385,37 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         "dead reckoning (default 3; 0: no memory, brake on each frame's hazard test)",
     )
     p.add_argument(
+        "--rig",
+        default="ideal",
+        metavar="NAME|FILE",
+        help="sensor rig: ideal (exact depth, no latency), d435, zed2i, multisense_s21 or a rig YAML "
+        "(depth model, camera effects, latency, actuator lag; default: ideal)",
+    )
+    p.add_argument(
+        "--latency-ms",
+        type=_latency,
+        default=None,
+        metavar="MS|measured",
+        help="override the rig's perception-to-actuation latency [ms], or 'measured' (the driver's compute time)",
+    )
+    p.add_argument(
         "--hazard-needs-rise",
         action="store_true",
         help="pilot: a predicted hazard brakes only where depth shows it rising from the ground, so flat "
         "look-alikes (shadows, mud, puddles taken for obstacles) never do (default: off)",
     )
+
+
+def _latency(text: str) -> float | str:
+    if text == "measured":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 5000.0:
+        raise argparse.ArgumentTypeError(f"expected milliseconds in 0..5000 or 'measured', got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -410,3 +411,59 @@ def test_a_low_step_a_steep_grade_and_other_labels_do_not_rise():
     assert raised_pixels(_trail_labels(rock), points(rock), rock < 1000.0).any()
     with pytest.raises(ValueError, match="obstacle_min_slope"):
         TraversabilityConfig(obstacle_min_slope=0.0)
+
+
+def test_under_noisy_depth_the_rise_test_asks_a_rise_above_the_noise():
+    """Flat trail through the depth error of the 128 px camera itself as the stereo rig (0.25 px on
+    a 5 cm baseline, sigma_Z = 0.012 Z^2): noise alone makes rising faces without the range-aware
+    threshold, far fewer with it. Through a zed2i-like rig a 0.3 m face at 4.5 m still rises, and
+    flat trail does not."""
+    from offroad_sim.sensors import load_rig
+    from offroad_sim.sensors.stereo import stereo_depth
+
+    def aware(spec):
+        return TraversabilityConfig(
+            depth_sigma_per_m2=spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m)
+        )
+
+    coarse = dataclasses.replace(
+        load_rig("d435").depth, subpixel_px=0.25, min_texture=0.0, max_range_m=1000.0
+    )
+    zed = dataclasses.replace(load_rig("zed2i").depth, min_texture=0.0)
+    rgb = np.random.default_rng(0).integers(0, 256, (CAMERA.height, CAMERA.width, 3), dtype=np.uint8)
+    ground = ray_cast(CAMERA, wall_x_m=50.0, wall_h_m=0.0)
+    rock = ray_cast(CAMERA, wall_x_m=4.5, wall_h_m=0.3)
+    labels = _trail_labels(ground)
+    naive_hits = aware_hits = 0
+    for seed in range(5):
+        noisy = stereo_depth(ground, rgb, CAMERA, coarse, np.random.default_rng(seed))
+        naive_hits += int(near_field_hazard(labels, CAMERA, depth=noisy).grid.raised.sum())
+        aware_hits += int(
+            near_field_hazard(labels, CAMERA, depth=noisy, config=aware(coarse)).grid.raised.sum()
+        )
+        flat = near_field_hazard(labels, CAMERA, depth=stereo_depth(ground, rgb, CAMERA, zed, np.random.default_rng(seed)),
+                                 config=aware(zed))  # fmt: skip
+        assert flat.grid.raised.sum() <= 3 and not flat.detected  # a stray pixel, never a cluster
+        noisy_rock = stereo_depth(rock, rgb, CAMERA, zed, np.random.default_rng(seed))
+        seen = near_field_hazard(_trail_labels(rock), CAMERA, depth=noisy_rock, config=aware(zed))
+        assert seen.detected and seen.distance_m == pytest.approx(4.5 - CORRIDOR.front_offset_m, abs=0.3)
+    assert naive_hits > 50 and aware_hits <= naive_hits / 4, (naive_hits, aware_hits)
+
+
+def test_a_latency_lengthens_the_tested_corridor_by_the_distance_driven_meanwhile():
+    labels = np.full((CAMERA.height, CAMERA.width), SMOOTH_TRAIL, np.uint8)
+    base = near_field_hazard(labels, CAMERA, speed_mps=5.0)
+    late = near_field_hazard(labels, CAMERA, speed_mps=5.0, config=TraversabilityConfig(latency_s=0.2))
+    assert late.corridor_length_m == pytest.approx(base.corridor_length_m + 1.0)
+    with pytest.raises(ValueError, match="latency_s"):
+        TraversabilityConfig(latency_s=-0.1)
+
+
+def test_the_stack_gives_the_pilot_its_rigs_depth_error_and_latency():
+    from offroad_sim.rollout.stack import Stack
+    from offroad_sim.traversability import DEFAULT_CONFIG
+
+    assert Stack("a").traversability() == DEFAULT_CONFIG
+    zed = Stack("a", rig="zed2i").traversability()
+    assert zed.latency_s == pytest.approx(0.15) and zed.depth_sigma_per_m2 > 0
+    assert Stack("a", rig="zed2i", latency_ms=0.0).traversability().latency_s == 0.0

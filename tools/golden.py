@@ -15,9 +15,9 @@ so the same script runs on the tree before and after a change of module layout:
 - ``suite``: the braking suite's ``results.json`` on the shipped model;
 - ``policy``: a ``train-policy`` smoke run's evaluations (after behaviour cloning, periodic, final).
 
-``compare`` checks every array bit for bit and every row and field for equality, leaving out only
-what measures time (wall clock, CPU seconds, dates) and the output folder's own path; it prints each
-difference and exits 1 if there is one.
+``compare`` checks every array bit for bit and every row and field of A for equality in B, leaving
+out only what measures time (wall clock, CPU seconds, dates) and the output folder's own path; it
+prints each difference and exits 1 if there is one. Fields that only B has are listed as new.
 """
 
 from __future__ import annotations
@@ -137,11 +137,16 @@ def _strip(doc):
     return doc
 
 
+NEW: set[str] = set()  # fields only B has (reported, not differences)
+
+
 def _diff(a, b, where: str, out: list[str]) -> None:
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
-            if k not in a or k not in b:
-                out.append(f"{where}.{k}: only in {'B' if k not in a else 'A'}")
+            if k not in b:
+                out.append(f"{where}.{k}: only in A")
+            elif k not in a:
+                NEW.add(k)  # a field B adds is not a change of what A had
             else:
                 _diff(a[k], b[k], f"{where}.{k}", out)
     elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
@@ -205,6 +210,8 @@ def compare(a: Path, b: Path, parts: list[str]) -> int:
         )
         checked.append("policy evaluations")
     print("checked: " + ", ".join(checked))
+    if NEW:
+        print("fields only in B (new, not compared): " + ", ".join(sorted(NEW)))
     for d in diffs:
         print("DIFF", d)
     print(f"{len(diffs)} differences")

@@ -7,10 +7,17 @@ Observations (``obs_type``):
     * ``rgb``: forward camera, ``(H, W, 3)`` uint8.
     * ``labels``: ground-truth YCOR class ids of the forward camera, ``(H, W, 1)`` uint8 (values 0..7);
       no colour image is rendered (``env.unwrapped.frame.rgb`` is None), which halves the render cost.
-    * ``dict``: ``{"rgb", "labels", "depth_dm", "state"}``: ``depth_dm`` is planar depth in decimetres,
-      ``(H, W, 1)`` uint8, saturating at 25.5 m (uint8 keeps every image key a CNN-ready image space);
-      state = ``[speed m/s, yaw rate rad/s, pitch rad, roll rad, last steer, last throttle_brake]``.
-      The exact float depth [m] of the last frame is ``env.unwrapped.frame.depth``.
+    * ``dict``: ``{"rgb", "labels", "depth_dm", "state"}``: ``depth_dm`` is the rig's planar depth in
+      decimetres, ``(H, W, 1)`` uint8, saturating at 25.5 m, 0 where the rig has no depth (uint8 keeps
+      every image key a CNN-ready image space); state = ``[speed m/s, yaw rate rad/s, pitch rad, roll
+      rad, last steer, last throttle_brake]``. The rig's float depth [m] of the last frame (NaN:
+      none) is ``env.unwrapped.sensed.depth``, the renderer's exact one ``env.unwrapped.frame.depth``.
+
+The *rig* (``rig=``, see :mod:`offroad_sim.sensors`) decides what the vehicle senses: the ``rgb`` and
+``depth_dm`` above come through its camera effects and depth model (``labels`` stay the ground
+truth), and the action given to ``step`` acts ``latency_ms`` after the frame it was computed from
+was taken, through first-order actuator lags. The scorer (``info``, ``TraversalScore``) always
+judges the true timeline. ``ideal`` (the default) changes nothing.
 
 Reward per step (terms in ``info["reward_info"]``): progress along the trail [m], minus
 ``COLLISION_PENALTY`` per new collision, ``OFF_TRAIL_PENALTY_PER_S`` per second off the trail,
@@ -37,6 +44,8 @@ from offroad_sim.envs import MAX_EPISODE_STEPS
 from offroad_sim.envs.ground_truth import GroundTruth
 from offroad_sim.envs.scoring import BrakeOnsetDetector, DecelerationMeter, brake_justified
 from offroad_sim.errors import InputError
+from offroad_sim.sensors import CommandPipe, Rig, SensedFrame, Sensor, load_rig
+from offroad_sim.sensors.rig import MEASURED
 from offroad_sim.sim.simulation import Simulation, camera_spec_for
 from offroad_sim.world import generate_world, load_scenario
 
@@ -89,6 +98,14 @@ class TrailNavEnv(gym.Env, EzPickle):
         cached_worlds: keep the built simulations of this many recently driven worlds, so that
             driving one again costs a vehicle reset instead of building the world (about 0.4 s);
             0 keeps none. Frames, labels and scores are the same either way.
+        rig: the sensor rig: a shipped preset name (``ideal``, ``d435``, ``zed2i``,
+            ``multisense_s21``), a rig YAML file or a :class:`~offroad_sim.sensors.Rig`.
+
+    Attributes:
+        frame: the last rendered frame (exact RGB, depth, labels).
+        sensed: the last frame as the rig senses it (:class:`~offroad_sim.sensors.SensedFrame`).
+        compute_latency_s: with ``latency_ms: measured``, the driver's compute time for the next
+            action [s], set by the episode runner before each ``step``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -107,10 +124,11 @@ class TrailNavEnv(gym.Env, EzPickle):
         chase_height: int = 240,
         world_seeds: str | tuple[int, int] | None = None,
         cached_worlds: int = 0,
+        rig: str | Rig = "ideal",
     ) -> None:
         EzPickle.__init__(
             self, scenario, obs_type, camera_width, camera_height, render_mode, control_hz,
-            terminate_on_collision, shadows, chase_width, chase_height, world_seeds, cached_worlds,
+            terminate_on_collision, shadows, chase_width, chase_height, world_seeds, cached_worlds, rig,
         )  # fmt: skip
         if obs_type not in OBS_TYPES:
             raise InputError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
@@ -161,6 +179,16 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.frame = None
         self._detector = BrakeOnsetDetector()
         self._decel = DecelerationMeter()
+        self.rig = load_rig(rig)
+        self.sensor = Sensor(self.rig, self.camera, self.control_dt)
+        self.sensed: SensedFrame | None = None
+        latency = 0.0 if self.rig.latency_ms == MEASURED else self.rig.latency_ms / 1000.0
+        self._pipe = (
+            CommandPipe(latency, self.rig.steer_lag_s, self.rig.throttle_brake_lag_s)
+            if self.rig.delays_commands
+            else None
+        )
+        self.compute_latency_s = 0.0
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -207,7 +235,11 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._prev_yaw = state.yaw
         self._decel.reset(self.sim.time_s, state.speed_mps, state.pitch)
         self._was_blocked = False
+        self.sensor.reset(self.world_seed)
+        if self._pipe is not None:
+            self._pipe.reset()
         self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
+        self.sensed = self._sense(state.speed_mps, 0.0)
         info = self._info(state, collision=False, blocked=False, braking=False)
         self._prev_hazard = info["hazard_ahead"]
         return self._observation(state, 0.0), info
@@ -216,13 +248,18 @@ class TrailNavEnv(gym.Env, EzPickle):
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), -1.0, 1.0)
-        self.sim.apply_action(float(action[0]), float(action[1]))
-        collision = False
         n_total = max(1, round(self.control_dt / self.sim.model.opt.timestep))
-        for n in np.diff(np.linspace(0, n_total, COLLISION_CHECKS_PER_STEP + 1).round().astype(int)):
-            if n:
-                self.sim.step_physics(n)
-                collision |= bool(self.sim.obstacle_contacts())
+        checks = np.diff(np.linspace(0, n_total, COLLISION_CHECKS_PER_STEP + 1).round().astype(int))
+        collision = False
+        if self._pipe is None:  # the ideal timeline: the action acts over this whole step
+            self.sim.apply_action(float(action[0]), float(action[1]))
+            for n in checks:
+                if n:
+                    self.sim.step_physics(n)
+                    collision |= bool(self.sim.obstacle_contacts())
+            acting = action
+        else:
+            collision, acting = self._step_delayed(action, checks)
         dt = n_total * self.sim.model.opt.timestep
         self._last_action = action
         state = self.sim.state()
@@ -232,9 +269,10 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._prev_yaw = state.yaw
         if collision:  # the impact's speed drop is no brake: measure afresh from here
             self._decel.reset(self.sim.time_s, state.speed_mps, state.pitch)
-        braking, onset = self._detector.update(float(action[1]), decel, impact=collision)
+        braking, onset = self._detector.update(float(acting[1]), decel, impact=collision)
         blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
         self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
+        self.sensed = self._sense(state.speed_mps, yaw_rate)
         info = self._info(state, collision=collision, blocked=blocked, braking=braking)
 
         s = info["_s"]
@@ -273,6 +311,31 @@ class TrailNavEnv(gym.Env, EzPickle):
         self._elapsed_steps += 1
         truncated = not terminated and self._elapsed_steps >= self.max_episode_steps
         return self._observation(state, yaw_rate), reward, terminated, truncated, info
+
+    def _step_delayed(self, action: np.ndarray, checks: np.ndarray) -> tuple[bool, np.ndarray]:
+        """One control period with the rig's latency and actuator lags: the action, computed from the
+        frame taken now, joins the delay line; each physics step applies what the actuators reach.
+        Returns (collision, the command acting at the period's end)."""
+        pipe, ts = self._pipe, self.sim.model.opt.timestep
+        latency = self.compute_latency_s if self.rig.latency_ms == MEASURED else None
+        pipe.push(self.sim.time_s, action, latency)
+        collision = False
+        for n in checks:
+            for _ in range(n):
+                steer, throttle_brake = pipe.advance(self.sim.time_s, ts)
+                self.sim.apply_action(float(steer), float(throttle_brake))
+                self.sim.step_physics(1)
+            if n:
+                collision |= bool(self.sim.obstacle_contacts())
+        return collision, pipe.acting.astype(np.float32)
+
+    def _sense(self, speed_mps: float, yaw_rate_rps: float) -> SensedFrame:
+        """The current frame through the rig (only what an observation holds: no depth for ``rgb``
+        and ``labels``, no colour for ``labels``)."""
+        f = self.frame
+        if self.obs_type == "labels":
+            return SensedFrame(None, None)
+        return self.sensor.sense(f.rgb, f.depth, speed_mps, yaw_rate_rps, with_depth=self.obs_type == "dict")
 
     def render(self):
         if self.render_mode != "rgb_array" or self.sim is None:
@@ -313,18 +376,20 @@ class TrailNavEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ helpers
     def _observation(self, state, yaw_rate: float):
-        f = self.frame
+        f, sensed = self.frame, self.sensed
         if self.obs_type == "rgb":
-            return f.rgb
+            return sensed.rgb
         labels = f.labels[..., None]
         if self.obs_type == "labels":
             return labels
         st = np.array(
             [state.speed_mps, yaw_rate, state.pitch, state.roll, *self._last_action], dtype=np.float32
         )
-        depth_dm = np.clip(np.rint(f.depth * 10.0), 0, 255).astype(np.uint8)[..., None]
+        depth_dm = np.clip(np.rint(np.nan_to_num(sensed.depth, nan=0.0) * 10.0), 0, 255).astype(np.uint8)[
+            ..., None
+        ]
         return {
-            "rgb": f.rgb,
+            "rgb": sensed.rgb,
             "labels": labels,
             "depth_dm": depth_dm,
             "state": np.clip(st, STATE_LOW, STATE_HIGH),

@@ -39,7 +39,9 @@ TARGETS = (
     ("segmenter_default_128px_ms", "<=", 7.0, "ms"),
     ("ppo_2envs_64px_env_steps_per_s", ">=", 200.0, "steps/s"),
     ("trail_long_frame_cost_ratio", "<=", 1.25, "x trail_easy"),
+    ("closed_loop_default_zed2i_vs_ideal_ratio", ">=", 0.85, "x ideal"),
 )
+SENSING_RIGS = ("zed2i", "d435", "multisense_s21")  # timed against ideal in the closed loop
 # Summary keys where a smaller number is better (the others: larger is better).
 LOWER_IS_BETTER = ("_ms", "_ratio", "_mb")
 WARMUP_STEPS = 1000  # soak: RSS growth is counted from here
@@ -151,6 +153,52 @@ def closed_loop_steps_per_s(scenario: str, seed: int, steps: int = 200, percepti
         "step_ms_median": med * 1e3,
         "steps_per_s_median": 1 / med,
     }
+
+
+def rig_costs(rigs=SENSING_RIGS, scenario: str = "trail_easy", seed: int = 0, steps: int = 150,
+              block: int = 25, perception: str = "default") -> dict:  # fmt: skip
+    """The pilot's closed loop (128 px, ``perception``) under each rig against ``ideal``, in one
+    process: the envs take turns in blocks of ``block`` steps, so that a noisy machine slows them
+    alike. Returns per rig the median step [ms], steps/s and the rate ratio to ideal."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.rollout import PilotDriver
+
+    names = ("ideal", *rigs)
+    envs = {n: gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=128, camera_height=128, rig=n, cached_worlds=1)
+            for n in names}  # fmt: skip
+    driver = PilotDriver(perception)
+    times: dict[str, list[float]] = {n: [] for n in names}
+    try:
+        with tqdm(total=steps * len(names), desc="closed loop per rig", unit="step", leave=False) as bar:
+            while min(len(t) for t in times.values()) < steps:
+                for n in names:  # one driver: the segmenter loads once; its state resets per episode
+                    _run_block(envs[n], driver, block, seed, times[n])
+                    bar.update(block)
+    finally:
+        for env in envs.values():
+            env.close()
+    med = {n: float(np.median(t[:steps])) for n, t in times.items()}
+    return {
+        "scenario": scenario,
+        "perception": perception,
+        "steps": steps,
+        "rigs": {
+            n: {
+                "step_ms_median": med[n] * 1e3,
+                "steps_per_s_median": 1 / med[n],
+                "ratio_vs_ideal": med["ideal"] / med[n],
+            }
+            for n in names
+        },  # fmt: skip
+    }
+
+
+def _run_block(env, driver, steps: int, seed: int, times: list[float]) -> None:
+    from offroad_sim.rollout import run_driver
+
+    run_driver(env, driver, seed=seed, max_steps=steps, on_step=lambda v: times.append(v.step_s))
 
 
 # --------------------------------------------------------------------------- long worlds
@@ -449,6 +497,7 @@ def run_benchmark(
     env_dict = env_steps_per_s("dict", 128, steps=60 if quick else 300)
     loop = closed_loop_steps_per_s(scenario, seed, steps=steps)
     loop_default = closed_loop_steps_per_s(scenario, seed, steps=steps, perception="default")
+    rigs = rig_costs(steps=60 if quick else 200)
     if quick:
         long_world = ppo = ppo_fresh = None
         policy_training = {}
@@ -483,6 +532,11 @@ def run_benchmark(
             f"train_policy_{k}_env_steps_per_s": round(v["env_steps_per_s"], 1)
             for k, v in policy_training.items()
         },
+        **{
+            f"closed_loop_default_{n}_vs_ideal_ratio": round(r["ratio_vs_ideal"], 3)
+            for n, r in rigs["rigs"].items()
+            if n != "ideal"
+        },  # fmt: skip
         "trail_long_frame_cost_ratio": None
         if long_world is None
         else round(long_world["ratio_vs_trail_easy"], 3),
@@ -521,6 +575,7 @@ def run_benchmark(
         "env_dict_128px": env_dict,
         "closed_loop": loop,
         "closed_loop_default": loop_default,
+        "rigs": rigs,
         "long_world": long_world,
         "ppo": ppo,
         "ppo_fresh_worlds": ppo_fresh,

@@ -193,7 +193,7 @@ class BrakingShield:
     ) -> float | None:
         """The brake command (< 0) while a confirmed hazard is in the corridor, else None."""
         self._given.current = seg
-        step = self.pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth,
+        step = self.pilot.step(obs["rgb"], info["speed_mps"], depth=env.unwrapped.sensed.depth,
                                yaw_rate_rps=float(obs["state"][1]))  # fmt: skip
         self.active = bool(step.estimate.hazard.detected)
         return float(min(step.decision.throttle_brake, -1.0)) if self.active else None

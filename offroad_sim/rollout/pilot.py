@@ -37,9 +37,10 @@ def make_pilot(
 
 
 def pilot_step(pilot: Pilot, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> PilotStep:
-    """One pilot step on a ``TrailNav`` dict observation: RGB, measured speed and yaw rate, exact depth."""
+    """One pilot step on a ``TrailNav`` dict observation: RGB, measured speed and yaw rate, and the
+    rig's depth (NaN where it has none; exact with the ``ideal`` rig)."""
     return pilot.step(
-        obs["rgb"], info["speed_mps"], depth=env.unwrapped.frame.depth, yaw_rate_rps=float(obs["state"][1])
+        obs["rgb"], info["speed_mps"], depth=env.unwrapped.sensed.depth, yaw_rate_rps=float(obs["state"][1])
     )
 
 

@@ -19,6 +19,7 @@ from offroad_sim.envs import ENV_ID
 from offroad_sim.envs.scoring import MIN_KM_FOR_RATE
 from offroad_sim.rollout.driver import Driver, EpisodeRecord, StepView
 from offroad_sim.rollout.stack import Stack, make_driver
+from offroad_sim.sensors.rig import MEASURED
 
 ORACLE_PILOT = Stack("pilot_oracle")  # the stack a bare run_episode drives
 
@@ -44,6 +45,8 @@ def run_driver(
     obs, info = env.reset(seed=seed, options=options)
     driver.reset(env)
     limit = max_steps or env.unwrapped.max_episode_steps
+    rig = getattr(env.unwrapped, "rig", None)
+    measured = rig is not None and rig.latency_ms == MEASURED
     trajectory, events = [(info["x"], info["y"])], []
     bar = tqdm(total=limit, desc=desc, unit="step", disable=not progress, leave=False, mininterval=0.5)
     steps, truncated, stopped = 0, False, False
@@ -51,6 +54,8 @@ def run_driver(
         while True:
             t0 = time.perf_counter()
             action = driver.act(env, obs, info)
+            if measured:  # the rig's latency is the driver's own compute time
+                env.unwrapped.compute_latency_s = time.perf_counter() - t0
             before = obs
             obs, _, terminated, truncated, info = env.step(action)
             own = driver.pop_events() if hasattr(driver, "pop_events") else []
@@ -108,7 +113,7 @@ def run_episode(
         driver = make_driver(stack)
     px = stack.camera_px if camera_px is None else camera_px
     env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=px, camera_height=px,
-                   **(env_kwargs or {}))  # fmt: skip
+                   rig=stack.sensor_rig(), **(env_kwargs or {}))  # fmt: skip
     try:
         rec = run_driver(
             env, driver, seed=seed, max_steps=max_steps, on_step=on_step, progress=progress,

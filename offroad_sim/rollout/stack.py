@@ -2,8 +2,9 @@
 studies and training all drive with, and the one function that turns it into a driver.
 
 A stack is the perception (``oracle``, ``default`` or a checkpoint folder), the pilot's settings
-(hazard confidence gate, hazard memory, rise test), the camera size and, optionally, a trained
-policy with or without the braking shield. Its ``key`` hashes the settings (not the name), and a
+(hazard confidence gate, hazard memory, rise test), the camera size, the sensor rig (what the
+vehicle senses and how late its commands act) and, optionally, a trained policy with or without the
+braking shield. Its ``key`` hashes the settings (not the name), and a
 policy stack's key includes the SHA-256 of the policy's weights, so rows driven by a policy
 retrained in place never pass for the new one's.
 
@@ -29,10 +30,11 @@ from offroad_sim.errors import InputError
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.driver import Driver
 from offroad_sim.rollout.pilot import PilotDriver
+from offroad_sim.sensors.rig import MEASURED, Rig, RigError, load_rig
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "hazard_needs_rise", "camera_px",
-              "policy", "shield"}  # fmt: skip
+              "policy", "shield", "rig", "latency_ms"}  # fmt: skip
 DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
 
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
@@ -54,6 +56,8 @@ class Stack:
         shield: the braking shield guards the policy.
         hazard_needs_rise: predicted hazards brake only where depth shows them rising
             (``TraversabilityConfig.hazard_needs_rise``).
+        rig: the sensor rig, a shipped preset name or a rig file (:mod:`offroad_sim.sensors`).
+        latency_ms: overrides the rig's latency [ms] (or ``"measured"``; None: the rig's own).
     """
 
     name: str
@@ -64,11 +68,24 @@ class Stack:
     policy: str | None = None
     shield: bool = False
     hazard_needs_rise: bool = False
+    rig: str = "ideal"
+    latency_ms: float | str | None = None
+
+    def sensor_rig(self) -> Rig:
+        """The stack's rig, loaded (see :func:`offroad_sim.sensors.load_rig`).
+
+        Raises:
+            RigError: an unknown preset or a bad rig file (naming the file and key).
+        """
+        return load_rig(self.rig, latency_ms=self.latency_ms)
 
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
         out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
-        out = {k: v for k, v in asdict(self).items() if k != "name"}
+        out = {k: v for k, v in asdict(self).items() if k not in ("name", "rig", "latency_ms")}
+        rig = self.sensor_rig()
+        if not rig.is_ideal:  # the rig's values, not its name: a rig file edited in place is another stack
+            out["rig"] = rig.settings()
         if not self.hazard_needs_rise:  # so that stacks without it keep the keys they had
             del out["hazard_needs_rise"]
         if self.policy is None and not self.shield:
@@ -83,8 +100,11 @@ class Stack:
         return hashlib.sha256(json.dumps(self.settings(), sort_keys=True).encode()).hexdigest()[:16]
 
     def traversability(self) -> TraversabilityConfig:
-        """The pilot's (or the shield's) traversability settings (see :func:`pilot_config`)."""
-        return pilot_config(self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise)
+        """The pilot's (or the shield's) traversability settings for this stack's rig (see
+        :func:`pilot_config`)."""
+        return pilot_config(
+            self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise, rig=self.sensor_rig()
+        )
 
     def memory(self) -> HazardMemoryConfig | None:
         """The pilot's (or the shield's) hazard memory (see :func:`hazard_memory_config`)."""
@@ -93,7 +113,7 @@ class Stack:
     def record(self) -> dict[str, Any]:
         """What an episode's score records of the stack that drove it."""
         return {"perception": self.perception, "policy": self.policy, "shield": self.shield,
-                **pilot_settings(self.traversability(), self.memory())}  # fmt: skip
+                **pilot_settings(self.traversability(), self.memory()), "rig": self.sensor_rig().name}  # fmt: skip
 
 
 def _policy_digest(policy: str | None) -> str | None:
@@ -113,11 +133,14 @@ def _file_digest(path: str, _mtime_ns: int, _size: int) -> str:
 
 
 def pilot_config(
-    hazard_min_confidence: float | None = None, *, hazard_needs_rise: bool = False
+    hazard_min_confidence: float | None = None, *, hazard_needs_rise: bool = False, rig: Rig | None = None
 ) -> TraversabilityConfig:
     """The pilot's traversability settings, with the hazard confidence gate replaced if given and,
     with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
-    (``TraversabilityConfig.hazard_needs_rise``).
+    (``TraversabilityConfig.hazard_needs_rise``). With a ``rig``, the pilot knows its sensor as its
+    designers would: the stereo depth error (the rise test asks a rise above it at each range) and
+    the latency (the corridor tested is longer by the distance driven before a command acts); the
+    ideal rig changes nothing.
 
     Raises:
         InputError: a gate outside [0, 1].
@@ -131,6 +154,13 @@ def pilot_config(
         config = dataclasses.replace(config, hazard_min_confidence=float(hazard_min_confidence))
     if hazard_needs_rise:
         config = dataclasses.replace(config, hazard_needs_rise=True)
+    if rig is not None and rig.depth.model == "stereo":
+        spec = rig.depth
+        config = dataclasses.replace(
+            config, depth_sigma_per_m2=spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m)
+        )
+    if rig is not None and rig.latency_ms != MEASURED and rig.latency_ms:
+        config = dataclasses.replace(config, latency_s=float(rig.latency_ms) / 1000.0)
     return config
 
 
@@ -256,6 +286,20 @@ def stack_from_dict(
         raise _fail(
             error, source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}"
         )
-    return Stack(
-        name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise
-    )
+    rig = raw.get("rig", "ideal")
+    latency = raw.get("latency_ms")
+    if (
+        latency is not None
+        and latency != MEASURED
+        and (isinstance(latency, bool) or not isinstance(latency, (int, float)))
+    ):
+        raise _fail(
+            error, source, f"{where}.latency_ms", f"expected a number of ms or 'measured', got {latency!r}"
+        )
+    stack = Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise,
+                  str(rig), latency)  # fmt: skip
+    try:
+        stack.sensor_rig()
+    except RigError as err:
+        raise _fail(error, source, f"{where}.rig", str(err)) from None
+    return stack

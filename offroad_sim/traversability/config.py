@@ -54,6 +54,14 @@ class TraversabilityConfig:
             look-alikes the segmenter takes for obstacles (shadows, mud, puddles) then never brake,
             and the depth test has the last word on every hazard. Off by default; needs
             ``obstacle_min_rise_m`` > 0. Without depth it has no effect.
+        depth_sigma_per_m2: the depth sensor's RMS error as ``c * Z^2`` (a stereo camera's
+            ``sigma_d / (f * B)``) [1/m]; with it the rise test asks a rise above its own noise at
+            each range: ``max(obstacle_min_rise_m, rise_sigmas * sigma_rise)``, where ``sigma_rise`` is
+            the height error of two points at the pixel's depth. 0: exact depth.
+        rise_sigmas: how many standard deviations of that noise a rise must clear.
+        latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
+            is longer by the distance driven meanwhile (``speed * latency_s``), so a brake acts
+            where it would have acted without the latency.
         corridor: the stopping corridor tested for hazards.
     """
 
@@ -78,6 +86,9 @@ class TraversabilityConfig:
     obstacle_min_slope: float = 1.0
     obstacle_max_rows: int = 6
     hazard_needs_rise: bool = False
+    depth_sigma_per_m2: float = 0.0
+    rise_sigmas: float = 3.0
+    latency_s: float = 0.0
     corridor: StoppingCorridor = CORRIDOR
 
     def __post_init__(self) -> None:
@@ -100,6 +111,8 @@ class TraversabilityConfig:
             )
         if self.hazard_needs_rise and self.obstacle_min_rise_m <= 0.0:
             raise ValueError("hazard_needs_rise needs the rise test: obstacle_min_rise_m must be > 0")
+        if self.depth_sigma_per_m2 < 0.0 or self.rise_sigmas < 0.0 or self.latency_s < 0.0:
+            raise ValueError("depth_sigma_per_m2, rise_sigmas and latency_s must be >= 0")
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
 

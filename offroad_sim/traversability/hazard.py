@@ -127,6 +127,7 @@ def raised_pixels(
     config: TraversabilityConfig = DEFAULT_CONFIG,
     *,
     lut: np.ndarray = TRAIL_LUT,
+    min_rise_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """H x W bool: pixels of the classes in ``lut`` (default: trail) on the face of something that
     rises from the ground.
@@ -144,6 +145,8 @@ def raised_pixels(
         valid: H x W bool, pixels whose point is known.
         config: ``obstacle_min_rise_m`` (0: nothing is raised), slope and rows.
         lut: 256 bools by label id, the classes tested.
+        min_rise_m: optional H x W rise each pixel must clear instead of ``obstacle_min_rise_m``
+            (at least that; larger where the depth is noisy) [m].
     """
     labels = as_label_map(labels)
     raised = np.zeros(labels.shape, dtype=bool)
@@ -159,6 +162,7 @@ def raised_pixels(
     x, y, z = (np.ascontiguousarray(points[r0 : min(h, r1 + k_max), :, i]) for i in range(3))
     foot_ok, cand, out = valid[r0 : min(h, r1 + k_max)], candidate[r0:r1], raised[r0:r1]
     slope2 = config.obstacle_min_slope**2
+    need = config.obstacle_min_rise_m if min_rise_m is None else min_rise_m[r0:r1]
     for k in range(1, k_max + 1):
         n = min(r1 - r0, len(z) - k)
         if n <= 0:
@@ -166,7 +170,9 @@ def raised_pixels(
         rise = z[:n] - z[k : k + n]
         dx, dy = x[:n] - x[k : k + n], y[:n] - y[k : k + n]
         with np.errstate(invalid="ignore"):  # rise >= min_rise > 0, so squaring keeps the order
-            face = (rise >= config.obstacle_min_rise_m) & (rise * rise > slope2 * (dx * dx + dy * dy))
+            face = (rise >= (need if min_rise_m is None else need[:n])) & (
+                rise * rise > slope2 * (dx * dx + dy * dy)
+            )
         out[:n] |= face & cand[:n] & foot_ok[k : k + n]
     return raised
 
@@ -212,6 +218,14 @@ def near_field_hazard(
         # Points above the vehicle's clearance (tree canopies over the trail) block nothing.
         valid = (flat_labels != SKY) & (d > 0.0) & (d < config.far_limit_m) & (z < config.clearance_height_m)
         shape = np.shape(labels)[:2]
+        min_rise = None
+        if config.depth_sigma_per_m2 > 0.0:  # a rise must clear the height noise of two points at this range
+            with np.errstate(invalid="ignore"):
+                sigma_rise = np.float32(math.sqrt(2.0) * config.depth_sigma_per_m2) * np.abs(ray_z) * d * d
+                min_rise = np.maximum(
+                    np.float32(config.obstacle_min_rise_m), np.float32(config.rise_sigmas) * sigma_rise
+                )
+            min_rise = min_rise.reshape(shape)
         # With hazard_needs_rise the test also decides on the pixels labelled non-traversable.
         raised = raised_pixels(
             labels,
@@ -219,6 +233,7 @@ def near_field_hazard(
             valid.reshape(shape),
             config,
             lut=_TRAIL_OR_BLOCKED_LUT if config.hazard_needs_rise else TRAIL_LUT,
+            min_rise_m=min_rise,
         )
 
     nx = math.ceil(config.grid_x_max_m / config.grid_cell_m - 1e-9)
@@ -255,7 +270,7 @@ def near_field_hazard(
     )
 
     corridor = config.corridor
-    length = corridor.length_m(speed_mps)
+    length = corridor.length_m(speed_mps) + max(0.0, speed_mps) * config.latency_s
     front = corridor.front_offset_m
     far_end = front + max(length - config.hazard_margin_m, 0.0)
     half_width = corridor.half_width_m - config.hazard_side_margin_m

@@ -39,6 +39,7 @@ EPISODE_COLUMNS = {
     "hazard_memory_frames": "int64",
     "hazard_min_confidence": "float64",
     "camera_px": "int64",
+    "rig": "string",  # the sensor rig's name (null in runs before rigs: the ideal one)
     "world_fingerprint": "string",
     "package_version": "string",
     "success": "bool",
@@ -120,6 +121,7 @@ def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dic
         policy=stack.policy,
         shield=stack.shield,
         camera_px=stack.camera_px,
+        rig=stack.sensor_rig().name,
         error=result.get("error"),
     )
     if row["error"] is None:

@@ -27,6 +27,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--offroad-hazard-min-confidence", type=float, default=None, help="pilot confidence gate")
     group.addoption("--offroad-hazard-needs-rise", action="store_true",
                     help="pilot: predicted hazards brake only where depth shows them rising")  # fmt: skip
+    group.addoption("--offroad-rig", default="ideal", help="sensor rig: a preset (ideal, d435, zed2i, "
+                    "multisense_s21) or a rig file")  # fmt: skip
     group.addoption("--offroad-baseline", default=None, help="an earlier results.json: only regressions fail")
     group.addoption("--offroad-workers", type=int, default=1, help="worker processes for the cases")
     group.addoption("--offroad-quick", action="store_true", help="only the suite's quick cases")
@@ -81,7 +83,8 @@ def _stack(config: pytest.Config):
     raw = {"name": "pytest", "perception": config.getoption("offroad_perception"),
            "hazard_memory": config.getoption("offroad_hazard_memory"),
            "hazard_min_confidence": config.getoption("offroad_hazard_min_confidence"),
-           "hazard_needs_rise": config.getoption("offroad_hazard_needs_rise")}  # fmt: skip
+           "hazard_needs_rise": config.getoption("offroad_hazard_needs_rise"),
+           "rig": config.getoption("offroad_rig")}  # fmt: skip
     return stack_from_dict(raw, "--offroad-perception")
 
 

@@ -31,14 +31,17 @@ SIGHT_MIN_PX = 2.0  # an element is in sight once it spans this many pixels acro
 _WORKER: dict[str, Any] = {}  # per process: env per camera size, driver per stack key
 
 
-def _env(camera_px: int):
+def _env(stack: Stack):
+    """The worker's env for a stack's camera size and rig (kept between cases)."""
     import gymnasium as gym
 
     from offroad_sim.envs import ENV_ID
 
-    key = f"env/{camera_px}"
+    rig = stack.sensor_rig()
+    key = f"env/{stack.camera_px}/{rig}"
     if key not in _WORKER:
-        _WORKER[key] = gym.make(ENV_ID, obs_type="dict", camera_width=camera_px, camera_height=camera_px)
+        _WORKER[key] = gym.make(ENV_ID, obs_type="dict", camera_width=stack.camera_px,
+                                camera_height=stack.camera_px, rig=rig)  # fmt: skip
     return _WORKER[key]
 
 
@@ -82,7 +85,7 @@ def case_job(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     world = case_world(case.scenario, case.seed, case.place, sun_elevation_deg=case.sun_elevation_deg,
                        sun_azimuth_deg=case.sun_azimuth_deg)  # fmt: skip
-    env = _env(stack.camera_px)
+    env = _env(stack)
     driver = _driver(stack)
     driver.controller_config = ControllerConfig(cruise_speed_mps=case.speed_mps)
     near_s, far_s = (s - START_FRONT_S_M for s in element_span_s(case.place))

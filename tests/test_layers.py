@@ -29,7 +29,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("rollout",),
     ("learn",),
     ("eval",),
-    ("cli",),
+    ("cli",),  # the command line, a module per command group
 )
 # Function-level imports of optional heavy libraries, by module: the only ones allowed.
 LAZY_HEAVY = {"ray", "stable_baselines3", "sb3_contrib"}

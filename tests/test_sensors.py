@@ -243,3 +243,36 @@ def test_a_rig_is_part_of_the_stack_and_its_score(tmp_path):
                  "--latency-ms", "200", "--out", str(out)]) == 0  # fmt: skip
     assert json.loads((out / "score.json").read_text())["rig"] == "zed2i@200.0ms"
     assert Stack("b").record()["rig"] == "ideal"
+
+
+def test_the_stereo_model_agrees_with_a_real_matcher_within_stated_bounds(tmp_path):
+    """OpenCV's StereoSGBM on rendered pairs against the single-view model with SGBM's fitted
+    subpixel error: SGBM's error grows as Z^2 (its per-bin subpixel estimates within 2x of each
+    other), the model's robust error is within 1.6x of SGBM's in every bin from 4 m, and the
+    shares without depth differ by at most 0.15."""
+    from offroad_sim.eval.studies.sensing import study_stereo
+
+    doc = study_stereo(tmp_path, scenarios=("trail_easy", "rock_on_trail"), seeds=(11,), positions_m=(5.0, 20.0),
+                       progress=False)  # fmt: skip
+    per_bin = doc["sgbm_subpixel_px_per_bin"]
+    assert len(per_bin) >= 3 and max(per_bin) / min(per_bin) < 2.0
+    assert 0.05 < doc["sgbm_subpixel_px"] < 0.4
+    for row in doc["bins"]["all"]:
+        if row["range_m"][0] >= 4.0:
+            assert 1 / 1.6 < row["model"]["sigma_m"] / row["sgbm"]["sigma_m"] < 1.6, row
+        assert abs(row["model"]["invalid_share"] - row["sgbm"]["invalid_share"]) <= 0.15, row
+    assert (tmp_path / "stereo.png").stat().st_size > 10_000 and (tmp_path / "stereo.json").exists()
+
+
+def test_the_sgbm_rig_matches_a_rendered_second_view_in_the_loop():
+    env = gym.make(offroad_sim.ENV_ID, scenario="trail_easy", obs_type="dict", camera_width=96, camera_height=96,
+                   rig="zed2i_sgbm")  # fmt: skip
+    env.reset(seed=1)
+    for _ in range(3):
+        env.step(np.array([0.0, 0.5], np.float32))
+    u = env.unwrapped
+    exact, sensed = u.frame.depth, u.sensed.depth
+    near = np.isfinite(sensed) & (exact < 10.0)
+    assert near.mean() > 0.3 and np.isnan(sensed).any()
+    assert float(np.median(np.abs(sensed[near] - exact[near]) / exact[near])) < 0.05
+    env.close()

@@ -19,7 +19,7 @@ depth:
   correlation_px: 5
   min_range_m: 0.2
   max_range_m: 10.0
-  min_texture: 0.4
+  min_texture: 0.25
   texture_window_px: 7
 effects:
   exposure_ms: 8

@@ -14,7 +14,7 @@ depth:
   correlation_px: 5
   min_range_m: 0.4
   max_range_m: 60.0
-  min_texture: 0.4
+  min_texture: 0.25
   texture_window_px: 9
 effects:
   exposure_ms: 6

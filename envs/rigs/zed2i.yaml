@@ -14,7 +14,7 @@ depth:
   correlation_px: 4
   min_range_m: 0.3
   max_range_m: 20.0
-  min_texture: 0.4
+  min_texture: 0.25
   texture_window_px: 9
 effects:
   exposure_ms: 8

@@ -335,7 +335,11 @@ class TrailNavEnv(gym.Env, EzPickle):
         f = self.frame
         if self.obs_type == "labels":
             return SensedFrame(None, None)
-        return self.sensor.sense(f.rgb, f.depth, speed_mps, yaw_rate_rps, with_depth=self.obs_type == "dict")
+        right = None
+        if self.rig.depth.model == "sgbm" and self.obs_type == "dict":
+            right = lambda: self.sim.render_front_shifted(self.rig.depth.baseline_m)  # noqa: E731
+        return self.sensor.sense(f.rgb, f.depth, speed_mps, yaw_rate_rps, with_depth=self.obs_type == "dict",
+                                 right_view=right)  # fmt: skip
 
     def render(self):
         if self.render_mode != "rgb_array" or self.sim is None:

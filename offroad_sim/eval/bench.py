@@ -41,7 +41,7 @@ TARGETS = (
     ("trail_long_frame_cost_ratio", "<=", 1.25, "x trail_easy"),
     ("closed_loop_default_zed2i_vs_ideal_ratio", ">=", 0.85, "x ideal"),
 )
-SENSING_RIGS = ("zed2i", "d435", "multisense_s21")  # timed against ideal in the closed loop
+SENSING_RIGS = ("zed2i", "d435", "multisense_s21", "zed2i_sgbm")  # timed against ideal in the closed loop
 # Summary keys where a smaller number is better (the others: larger is better).
 LOWER_IS_BETTER = ("_ms", "_ratio", "_mb")
 WARMUP_STEPS = 1000  # soak: RSS growth is counted from here

@@ -30,7 +30,7 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import read_yaml
 from offroad_sim.resources import data_dir
 
-DEPTH_MODELS = ("exact", "stereo")
+DEPTH_MODELS = ("exact", "stereo", "sgbm")
 MEASURED = "measured"  # latency_ms: the driver's own compute time, mapped into simulated time
 TOP_KEYS = {"rig", "base", "description", "depth", "effects", "latency_ms", "actuator_lag_s"}
 LAG_KEYS = {"steer", "throttle_brake"}
@@ -45,8 +45,10 @@ class DepthSpec:
     """The depth sensor.
 
     Attributes:
-        model: ``exact`` (the renderer's depth) or ``stereo`` (a single-view stereo model, see
-            :mod:`offroad_sim.sensors.stereo`).
+        model: ``exact`` (the renderer's depth), ``stereo`` (a single-view stereo model, see
+            :mod:`offroad_sim.sensors.stereo`) or ``sgbm`` (OpenCV's semi-global matcher on a second
+            rendered view ``baseline_m`` to the right, at the camera's resolution: slower, real
+            artefacts; the pair's own size and noise fields do not apply).
         baseline_m: stereo baseline [m].
         width_px: width of the stereo pair's images [px]; with ``hfov_deg`` it sets the focal
             length the disparity is measured in, independent of the segmentation camera's.
@@ -86,7 +88,7 @@ class DepthSpec:
 
     def depth_sigma_m(self, z_m: float) -> float:
         """RMS depth error at planar depth ``z_m`` [m]: z^2 * sigma_d / (f * B) (0 for ``exact``)."""
-        if self.model == "exact":
+        if self.model != "stereo":
             return 0.0
         return z_m * z_m * self.disparity_sigma_px / (self.focal_px * self.baseline_m)
 
@@ -247,8 +249,8 @@ def rig_from_dict(raw: Any, source: str = "<rig>") -> Rig:
     steer = float(_number(lags.get("steer", base.steer_lag_s), source, "actuator_lag_s.steer", high=10.0))
     throttle = float(_number(lags.get("throttle_brake", base.throttle_brake_lag_s), source,
                              "actuator_lag_s.throttle_brake", high=10.0))  # fmt: skip
-    if depth.model == "stereo":
-        for key in ("baseline_m", "width_px", "hfov_deg"):
+    if depth.model in ("stereo", "sgbm"):
+        for key in ("baseline_m", "width_px", "hfov_deg") if depth.model == "stereo" else ("baseline_m",):
             if not getattr(depth, key):
                 raise _fail(source, f"depth.{key}", "the stereo model needs it (> 0)")
         if depth.max_range_m <= depth.min_range_m:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,7 +11,7 @@ import numpy as np
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.sensors.effects import AutoExposure, apply_effects
 from offroad_sim.sensors.rig import Rig
-from offroad_sim.sensors.stereo import stereo_depth
+from offroad_sim.sensors.stereo import sgbm_depth, stereo_depth
 
 SEED_SALT = 0x5E45  # the sensor's random stream is its own: (world seed, salt)
 BANK_FRAMES = 4  # a noise bank holds this many frames' worth of standard normal values
@@ -68,15 +69,23 @@ class Sensor:
             self.exposure.reset()
 
     def sense(self, rgb: np.ndarray | None, depth: np.ndarray | None, speed_mps: float = 0.0,
-              yaw_rate_rps: float = 0.0, *, with_depth: bool = True) -> SensedFrame:  # fmt: skip
+              yaw_rate_rps: float = 0.0, *, with_depth: bool = True, right_view=None) -> SensedFrame:  # fmt: skip
         """The sensed frame of a rendered one (the same arrays where the rig changes nothing), from
         the exact ``depth`` [m]; ``with_depth=False``: no depth wanted (``depth`` only drives the
-        motion blur). Without colour (``rgb`` None) the stereo model skips its texture test."""
+        motion blur). Without colour (``rgb`` None) the stereo model skips its texture test.
+        ``right_view()``: the second camera's rendered image, for the ``sgbm`` model."""
         rig = self.rig
         sensed_depth = depth if with_depth else None
         if with_depth and depth is not None and rig.depth.model == "stereo":
             spec = rig.depth if rgb is not None else dataclasses.replace(rig.depth, min_texture=0.0)
             sensed_depth = stereo_depth(depth, rgb, self.camera, spec, self.rng)  # texture: the scene's
+        elif with_depth and depth is not None and rig.depth.model == "sgbm":
+            if rgb is None or right_view is None:
+                raise ValueError("the sgbm depth model needs the colour image and the second view")
+            spec = rig.depth
+            max_d = self.camera.focal_px * spec.baseline_m / max(spec.min_range_m, 0.5)
+            sensed_depth = sgbm_depth(rgb, right_view(), self.camera, spec.baseline_m, max_disparity_px=int(math.ceil(max_d)),
+                                      min_range_m=spec.min_range_m, max_range_m=spec.max_range_m)  # fmt: skip
         if rgb is not None and rig.effects.any:
             rgb = apply_effects(rgb, depth, self.camera, rig.effects, self.exposure, self.rng, speed_mps=speed_mps,
                                 yaw_rate_rps=yaw_rate_rps, dt_s=self.dt_s)  # fmt: skip

@@ -109,3 +109,26 @@ def stereo_depth(
         out = np.float32(spec.focal_px * spec.baseline_m) / measured
     out[invalid] = np.nan
     return out
+
+
+SGBM_BLOCK_PX = 5  # StereoSGBM's matching block [px]
+
+
+def sgbm_depth(left: np.ndarray, right: np.ndarray, camera: CameraSpec, baseline_m: float, *,
+               max_disparity_px: int = 64, min_range_m: float = 0.0, max_range_m: float = math.inf) -> np.ndarray:  # fmt: skip
+    """Planar depth [m] from a real matcher: OpenCV's semi-global block matching (``StereoSGBM``, with
+    its uniqueness and speckle filters) on a rendered pair, the second image ``baseline_m`` to the
+    right, at the camera's own resolution and focal length; NaN where it finds no disparity. Slow
+    next to :func:`stereo_depth`: its job is to check that model."""
+    num = max(16, int(math.ceil(max_disparity_px / 16)) * 16)
+    block = SGBM_BLOCK_PX
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=0, numDisparities=num, blockSize=block, P1=8 * block * block, P2=32 * block * block,
+        disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=50, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_HH,
+    )  # fmt: skip
+    grey = [cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in (left, right)]
+    disparity = matcher.compute(grey[0], grey[1]).astype(np.float32) / 16.0  # fixed point, 4 fraction bits
+    with np.errstate(divide="ignore"):
+        z = np.float32(camera.focal_px * baseline_m) / disparity
+    z[(disparity <= 0) | (z < min_range_m) | (z > max_range_m)] = np.nan
+    return z

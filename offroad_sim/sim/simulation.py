@@ -216,6 +216,22 @@ class Simulation:
         """The forward camera: RGB, depth [m] and ground-truth labels (each optional)."""
         return self.renderer.render_front(self.data, rgb=rgb, depth=depth, labels=labels)
 
+    def render_front_shifted(self, right_m: float) -> np.ndarray:
+        """The forward camera's colour image from ``right_m`` metres to its right along its own x axis
+        (a stereo pair's second camera); the camera is back in place afterwards."""
+        cam = self.built.front_camera
+        m, d = self.model, self.data
+        saved = m.cam_pos[cam].copy()
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, m.cam_quat[cam])
+        m.cam_pos[cam] = saved + rot.reshape(3, 3)[:, 0] * float(right_m)
+        try:
+            mujoco.mj_camlight(m, d)
+            return self.renderer.render_front(d, rgb=True, depth=False, labels=False).rgb
+        finally:
+            m.cam_pos[cam] = saved
+            mujoco.mj_camlight(m, d)
+
     def render_chase(self) -> np.ndarray:
         """The chase camera view (RGB uint8) for people."""
         return self.renderer.render_chase(self.data, *self.chase_size)

@@ -6,352 +6,22 @@ Exit codes: 0 success, 2 bad input (the message names the field), 1 failure.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
+from offroad_sim.cli.args import _camera_px, _latency, _non_negative_int, _positive_int
+from offroad_sim.cli.driving import _cmd_drive, _cmd_evaluate, _cmd_regress, _cmd_report, _cmd_train_policy
+from offroad_sim.cli.perception import (
+    _cmd_dataset,
+    _cmd_eval_seg,
+    _cmd_export_seg,
+    _cmd_merge_datasets,
+    _cmd_train_seg,
+)
+from offroad_sim.cli.studies import _cmd_study
+from offroad_sim.cli.tools import _cmd_bench, _cmd_render
 from offroad_sim.errors import InputError
 from offroad_sim.world.scenario import SHADOW_MODES
-
-
-def _cmd_render(args: argparse.Namespace) -> int:
-    from offroad_sim.viz.snapshot import render_snapshot
-
-    info = render_snapshot(
-        args.scenario,
-        args.seed,
-        args.out,
-        width=args.width,
-        height=args.height,
-        at_m=args.at_m,
-        shadows=args.shadows,
-    )
-    hist = ", ".join(f"{k} {v:.0%}" for k, v in info["class_histogram"].items() if v > 0)
-    print(f"wrote {', '.join(info['files'])} to {args.out} ({hist})")
-    return 0
-
-
-def _cmd_drive(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.drive import drive
-
-    s = drive(
-        args.scenario, args.seed, args.out, _stack(args), video=not args.no_video, max_steps=args.max_steps
-    )
-    outcome = "goal reached" if s["success"] else f"stopped: {s['termination']}"
-    print(
-        f"{s['scenario']} seed {s['seed']} ({s['perception']}): {outcome}; {s['distance_m']:.1f} m in {s['time_s']:.1f} s, "
-        f"route {s['route_completion']:.0%}, phantom brakes {s['phantom_brakes']}, justified brakes {s['justified_brakes']}, "
-        f"collisions {s['collisions']}, missed hazards {s['missed_hazards']}, driving score {s['driving_score']:.2f}"
-        + (f", shield brakes {s['shield_brakes']}" if s["shield"] else "")
-    )
-    print(f"wrote {', '.join(s['files'])} to {args.out}")
-    return 0
-
-
-def _cmd_report(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.report import build_report
-
-    summary = build_report(args.run_dir, args.out)
-    print(f"wrote report.md, report.html, summary.json and {len(summary['plots'])} plots to {args.out}")
-    return 0
-
-
-def _cmd_evaluate(args: argparse.Namespace) -> int:
-    if args.campaign:
-        from offroad_sim.eval.campaign import load_campaign, run_campaign_dir
-
-        if not args.out:
-            raise InputError("--out: a run folder is required with --campaign")
-        result = run_campaign_dir(
-            load_campaign(args.campaign),
-            args.out,
-            workers=args.workers,
-            backend=args.backend,
-            ray_address=args.ray_address,
-            resume=args.resume,
-        )
-        print(json.dumps(result, indent=2))
-        return 0
-    from offroad_sim.eval.seed_sweep import run_campaign
-
-    result = run_campaign(args.scenario, _seed_range(args.seeds), _stack(args), out=args.out)
-    print(json.dumps(result["summary"], indent=2))
-    return 0
-
-
-def _cmd_regress(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.suites.runner import compare, load_results, run_suite, write_outputs
-    from offroad_sim.eval.suites.spec import load_suite
-    from offroad_sim.io import write_json
-    from offroad_sim.rollout.stack import stack_from_dict
-
-    if args.update_baseline and not args.baseline:
-        raise InputError("--update-baseline: give the baseline file to write with --baseline FILE")
-    spec = load_suite(args.suite)
-    if args.policy is not None:  # checked here, before any worker starts
-        from offroad_sim.learn.policy import load_policy
-
-        load_policy(args.policy)
-    elif args.shield:
-        raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
-    default_name = Path(args.perception).name
-    if args.policy is not None:
-        default_name = f"policy-{Path(args.policy).name}-on-{default_name}" + (
-            "-shield" if args.shield else ""
-        )
-    raw = {"name": args.stack_name or default_name, "perception": args.perception,
-           "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
-           "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
-           "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise, "rig": args.rig,
-           "latency_ms": args.latency_ms}  # fmt: skip
-    stack = stack_from_dict(raw, "regress")
-    baseline = None
-    if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
-        baseline = load_results(args.baseline)
-    doc, frames = run_suite(spec, stack, quick=args.quick, workers=args.workers)
-    comparison = None if baseline is None else compare(doc, baseline)
-    if comparison is not None:
-        doc["baseline"] = {"file": str(args.baseline), **comparison}
-    write_outputs(args.out, doc, frames, comparison)
-    s = doc["summary"]
-    nb = s["no_brake"]
-    lo, hi = nb["wilson_95"]
-    print(
-        f"suite {doc['suite']} ({'quick, ' if args.quick else ''}{s['cases']} cases, stack {stack.name}): "
-        f"{s['passed']} passed, {s['failed']} failed in {doc['timing']['wall_s']:.0f} s; false activations "
-        f"{nb['failed']}/{nb['cases']} (Wilson 95 % {lo:.2f}-{hi:.2f}); missed stops {s['stop']['failed']}/{s['stop']['cases']}"
-    )
-    messages = {c["id"]: c["message"] for c in doc["cases"]}
-    for case_id in s["failed_ids"]:
-        print(f"  FAILED {case_id}: {messages[case_id]}")
-    print(f"wrote results.json, junit.xml{' and failures/' if frames else ''} to {args.out}")
-    if args.update_baseline:
-        write_json(args.baseline, doc)
-        print(f"updated the baseline {args.baseline}")
-        return 0
-    if comparison is None:
-        return 1 if s["failed"] else 0
-    for key in ("regressions", "improvements", "new", "missing"):
-        if comparison[key]:
-            print(f"{key} against {args.baseline}: {', '.join(comparison[key])}")
-    if not comparison["regressions"]:
-        print(f"no regression against {args.baseline}")
-    return 1 if comparison["regressions"] else 0
-
-
-def _stack(args: argparse.Namespace):
-    """The stack the driver flags of ``drive`` and ``evaluate`` describe (checked where it is made
-    into a driver, naming the flag)."""
-    from offroad_sim.rollout.stack import Stack
-
-    stack = Stack(
-        "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
-        getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise, args.rig, args.latency_ms,
-    )  # fmt: skip
-    stack.sensor_rig()  # a bad --rig or --latency-ms fails here, naming it
-    return stack
-
-
-def _seed_range(text: str) -> range:
-    try:
-        a, b = (int(v) for v in text.split(":"))
-    except ValueError:
-        raise InputError(f"--seeds: expected A:B (A inclusive, B exclusive), got {text!r}") from None
-    if not 0 <= a < b:
-        raise InputError(f"--seeds: expected 0 <= A < B, got {text!r}")
-    return range(a, b)
-
-
-def _cmd_dataset(args: argparse.Namespace) -> int:
-    from offroad_sim.rollout.dataset import write_dataset
-
-    scenarios = [s for s in args.scenario.split(",") if s]
-    if not scenarios:
-        raise InputError("--scenario: expected one or more comma-separated scenario names")
-    m = write_dataset(
-        scenarios, _seed_range(args.seeds), args.out, frames_per_world=args.frames, size=(args.width, args.height),
-        val_fraction=args.val_fraction, test_fraction=args.test_fraction, overwrite=args.overwrite,
-    )  # fmt: skip
-    print(
-        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['worlds'])} worlds to {args.out}"
-    )
-    return 0
-
-
-def _cmd_merge_datasets(args: argparse.Namespace) -> int:
-    from offroad_sim.perception.data.layout import merge_datasets
-
-    m = merge_datasets(args.sources, args.out, overwrite=args.overwrite)
-    print(
-        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['merged_from'])} data sets to {args.out}"
-    )
-    return 0
-
-
-def _cmd_train_seg(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from offroad_sim.perception.training.train import DEFAULT_CLASS_WEIGHTS, TrainConfig, train_segmenter
-
-    weights = dict(DEFAULT_CLASS_WEIGHTS)
-    for item in args.class_weight:
-        name, sep, value = item.partition("=")
-        try:
-            weights[name] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep:
-            raise InputError(f"--class-weight: expected NAME=WEIGHT (e.g. puddle=2.0), got {item!r}")
-    cfg = TrainConfig(
-        model=args.model, data=Path(args.data), out=Path(args.out), epochs=args.epochs, augment=args.augment,
-        resume=args.resume, width=args.width, batch_size=args.batch_size, lr=args.lr, size=args.size,
-        class_set=args.class_set, seed=args.seed, threads=args.threads, weight_decay=args.weight_decay,
-        lr_schedule=args.lr_schedule, init=None if args.init is None else Path(args.init),
-        keep_epochs=args.keep_epochs,
-        class_weights=tuple(weights.items()), steps_per_epoch=args.steps_per_epoch,
-        options={} if args.fine_channels is None else {"fine_channels": args.fine_channels},
-    )  # fmt: skip
-    res = train_segmenter(cfg)
-    print(
-        f"trained {args.model} for {res.epochs} epochs in {res.wall_time_s:.0f} s; val mIoU {res.val_metrics['miou']:.3f}"
-    )
-    print(f"wrote {Path(args.out) / 'model.safetensors'} and model.json")
-    return 0
-
-
-def _cmd_eval_seg(args: argparse.Namespace) -> int:
-    from offroad_sim.perception.metrics.evaluate import evaluate_segmenter
-
-    m = evaluate_segmenter(args.checkpoint, args.data, args.out, split=args.split, threads=args.threads)
-    print(
-        f"{m['checkpoint']}: mIoU {m['miou']:.3f} on {m['num_images']} {args.split} images; ECE {m['ece']:.4f} -> "
-        f"{m['ece_after_temperature']:.4f} (T={m['temperature']:.2f}); path pixels > 99.7 %: median "
-        f"{m['path_confidence_above_99_7']['median']:.1%}; {m['latency_ms_median']:.1f} ms/frame"
-    )
-    print(f"wrote metrics.json and figures to {args.out}")
-    return 0
-
-
-def _cmd_export_seg(args: argparse.Namespace) -> int:
-    from offroad_sim.perception.runtime.checkpoint import export_half
-
-    out = export_half(args.checkpoint, args.out)
-    print(f"wrote {out} with float16 weights")
-    if args.onnx:
-        from offroad_sim.perception.runtime.onnx_runtime import export_onnx
-
-        print(f"wrote {export_onnx(out)} (the ONNX Runtime graph load_segmenter uses)")
-    return 0
-
-
-def _cmd_study(args: argparse.Namespace) -> int:
-    from offroad_sim.eval.studies import papers
-
-    if args.which == "closed-loop":
-        from offroad_sim.eval.studies.closed_loop import checkpoints_of, study_closed_loop
-
-        items = [c for c in (args.checkpoints or "").split(",") if c]
-        seeds = _seed_range(args.seeds)
-        doc = study_closed_loop(
-            checkpoints_of(items, args.train_run), args.data, args.out,
-            scenarios=tuple(s for s in args.scenarios.split(",") if s), seeds=(seeds.start, seeds.stop),
-            split=args.split, workers=args.workers, max_steps=args.max_steps, reps=args.bootstrap,
-        )  # fmt: skip
-        for cname, best in doc["best_predictor"].items():
-            print(
-                f"{cname}: best predictor {best['offline_metric']} (rho {best['rho']:+.2f}, 95 % {best['lo']:+.2f} to {best['hi']:+.2f})"
-            )
-        print(f"wrote study.json, study.md and {', '.join(doc['figures'])} to {args.out}")
-        return 0
-    if args.which == "augmentation":
-        result = papers.study_augmentation(
-            args.data,
-            args.out,
-            epochs=args.epochs,
-            steps_per_epoch=args.steps_per_epoch,
-            threads=args.threads,
-        )
-    else:
-        result = papers.study_attention(
-            args.data,
-            args.out,
-            epochs=args.epochs,
-            steps_per_epoch=args.steps_per_epoch,
-            threads=args.threads,
-        )
-    print(
-        json.dumps(
-            result.get("summary", {k: v for k, v in result.items() if k in ("budget", "files")}), indent=2
-        )
-    )
-    return 0
-
-
-def _cmd_train_policy(args: argparse.Namespace) -> int:
-    from offroad_sim.envs.segmentation_obs import ObservationSpec
-    from offroad_sim.learn.train import TrainConfig, train_policy
-    from offroad_sim.perception.runtime.resolve import check_perception
-
-    seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
-    scenarios = tuple(s for s in args.scenarios.split(",") if s)
-    from offroad_sim.world import load_scenario
-
-    for name in scenarios:
-        load_scenario(name)  # an unknown scenario fails here, naming it
-    check_perception(args.perception)  # before any worker starts
-    cfg = TrainConfig(
-        out=Path(args.out), algo=args.algo, perception=args.perception, scenarios=scenarios,
-        seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,
-        n_envs=args.n_envs, bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
-        bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
-        seed=args.seed, spec=ObservationSpec(args.size_px, args.frames, args.confidence), workers=args.workers,
-        batched_segmentation=args.segmentation == "batched", resume=args.resume, command="offroad-sim " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line,
-    )  # fmt: skip
-    meta = train_policy(cfg)
-    m = meta["metrics"]
-    print(
-        f"trained {cfg.algo} on {cfg.perception} labels: {meta['training']['env_steps']} RL env steps, "
-        f"{meta['training']['demo_steps']} demonstration steps, {meta['training']['wall_s'] / 60:.1f} min, "
-        f"{meta['training']['cpu_s'] / 3600:.2f} CPU h; held-out seeds {meta['eval_seeds']}: goals "
-        f"{m['successes']}/{m['episodes']}, collisions {m['collisions']}, phantom brakes/km {m['phantom_brakes_per_km']:.2f}"
-    )
-    print(f"wrote the policy to {cfg.out} (model.zip, policy.json, curves.png)")
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from offroad_sim.eval import bench
-    from offroad_sim.io import write_json
-
-    before = None
-    if args.compare:
-        try:
-            before = json.loads(Path(args.compare).read_text())
-            before["summary"]  # noqa: B018 (a bench JSON has one)
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise InputError(f"--compare: {args.compare} is not a readable bench JSON ({err})") from None
-    if args.soak:
-        result = bench.soak(args.soak_steps, out=args.out)
-        print(
-            json.dumps(
-                {k: {m: v for m, v in r.items() if m != "rss_mb"} for k, r in result.items()}, indent=2
-            )
-        )
-        return 0
-    if args.long_world:
-        result = bench.long_world_costs()
-        write_json(args.out, result)
-        print(json.dumps(result, indent=2))
-        return 0
-    result = bench.run_benchmark(args.scenario, repeats=args.repeats, out=args.out, quick=args.quick)
-    print(json.dumps({k: v for k, v in result["summary"].items() if k != "targets"}, indent=2))
-    for t in result["summary"]["targets"]:
-        state = "n/a" if t["met"] is None else "met" if t["met"] else "MISSED"
-        print(f"target {t['metric']} {t['target']}: {t['measured']} ({state})")
-    if before is not None:
-        print(bench.format_comparison(bench.compare(before, result)))
-    return 0
 
 
 def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
@@ -404,48 +74,6 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         help="pilot: a predicted hazard brakes only where depth shows it rising from the ground, so flat "
         "look-alikes (shadows, mud, puddles taken for obstacles) never do (default: off)",
     )
-
-
-def _latency(text: str) -> float | str:
-    if text == "measured":
-        return text
-    try:
-        value = float(text)
-    except ValueError:
-        value = -1.0
-    if not 0.0 <= value <= 5000.0:
-        raise argparse.ArgumentTypeError(f"expected milliseconds in 0..5000 or 'measured', got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return value
-
-
-def _camera_px(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = None
-    if value is None or not 16 <= value <= 1024:
-        raise argparse.ArgumentTypeError(f"expected a whole number of pixels in 16..1024, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -611,8 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
         "study",
         help="reproduce the papers' studies on simulator data; closed-loop: offline metrics vs driving",
     )
-    p.add_argument("which", choices=("augmentation", "attention", "closed-loop"))
-    p.add_argument("--data", required=True)
+    p.add_argument("which", choices=("augmentation", "attention", "closed-loop", "stereo", "sensing"))
+    p.add_argument("--data", default=None, help="data folder (every study but stereo)")
     p.add_argument("--out", required=True)
     p.add_argument("--epochs", type=_positive_int, default=4)
     p.add_argument("--steps-per-epoch", type=_positive_int, default=None, help="same budget for every run")
@@ -627,13 +255,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="closed-loop: every epoch of a train-seg --keep-epochs run",
     )
     p.add_argument(
-        "--scenarios", default="trail_easy,shadow_trail,rock_on_trail,trail_rough", help="closed-loop"
+        "--scenarios",
+        default="trail_easy,shadow_trail,rock_on_trail,trail_rough",
+        help="closed-loop, sensing",
     )
-    p.add_argument("--seeds", default="500:506", help="closed-loop: world seeds A:B of the campaign")
+    p.add_argument("--seeds", default="500:506", help="closed-loop, sensing: world seeds A:B of the campaign")
     p.add_argument("--split", default="test", help="closed-loop: data split eval-seg scores")
     p.add_argument("--workers", type=_positive_int, default=2, help="closed-loop: worker processes")
     p.add_argument("--max-steps", type=_positive_int, default=None, help="closed-loop: cap on each episode")
     p.add_argument("--bootstrap", type=_positive_int, default=2000, help="closed-loop: bootstrap replicates")
+    p.add_argument("--perception", default="default", help="sensing: the stack's perception")
+    p.add_argument("--hazard-needs-rise", action="store_true", help="sensing: the stack's pilot option")
+    p.add_argument(
+        "--rigs", default="ideal,zed2i", help="sensing: depth models, as rigs (ideal: exact depth)"
+    )
+    p.add_argument("--latencies-ms", default="0,100,200,300", help="sensing: latencies, comma-separated [ms]")
+    p.add_argument("--quick", action="store_true", help="sensing: only the suite's quick cases")
     p.set_defaults(func=_cmd_study, extra_input_errors=(ValueError, FileNotFoundError))
 
     p = sub.add_parser(

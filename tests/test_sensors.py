@@ -96,12 +96,15 @@ def test_command_latency_and_actuator_lag():
 
 
 def _first_brake_step(rig) -> int:
-    """The step whose info first reports braking, driving 3 steps of throttle then full brake."""
+    """The step whose info first reports braking, driving 3 steps of throttle then full brake; the
+    scorer reports its braking onset at the same step."""
     env = gym.make(offroad_sim.ENV_ID, scenario="trail_easy", obs_type="labels", camera_width=32, camera_height=32,
                    rig=rig)  # fmt: skip
     env.reset(seed=0, options={"speed_mps": 4.0})
     for k in range(12):
         _, _, _, _, info = env.step(np.array([0.0, 0.5 if k < 3 else -1.0], np.float32))
+        onsets = [e for e in info["events"] if e["kind"] in ("phantom_brake", "justified_brake")]
+        assert bool(onsets) == info["braking"], (k, info["events"])
         if info["braking"]:
             env.close()
             return k

@@ -140,7 +140,9 @@ class TraversalScore(gym.Wrapper):
 
     Needs per step: ``speed_mps``, ``time_s``, ``hazard_ahead``, ``collision``, ``route_completion``,
     ``confounders_in_view`` and, optionally, ``pitch_rad`` (for the grade compensation; 0 if
-    absent), ``corridor_confounders``, ``entered_non_traversable``, ``success``, ``x``, ``y``. Adds ``info["events"]`` (this step's events) every step and
+    absent), ``corridor_confounders``, ``entered_non_traversable``, ``success``, ``x``, ``y`` and
+    ``acting_throttle_brake`` (the command acting on the vehicle, where a rig's latency or lag makes
+    it another than the action just given; default: that action). Adds ``info["events"]`` (this step's events) every step and
     ``info["episode_score"]`` on the last one (terminated or truncated).
     """
 
@@ -186,7 +188,9 @@ class TraversalScore(gym.Wrapper):
         self._distance += abs(speed + (self._prev_speed or 0.0)) / 2 * dt
         self._time = t
         self._prev_speed, self._prev_t = speed, t
-        tb = float(np.asarray(action, dtype=np.float64).reshape(-1)[1])
+        # The command acting on the vehicle: with a rig's latency not the one just given (an env
+        # that delays commands reports it as ``acting_throttle_brake``).
+        tb = float(info.get("acting_throttle_brake", np.asarray(action, dtype=np.float64).reshape(-1)[1]))
         collision = bool(info["collision"])
         was_braking = self._detector.braking
         braking, onset = self._detector.update(tb, decel, impact=collision)

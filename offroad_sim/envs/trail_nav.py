@@ -274,6 +274,8 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
         self.sensed = self._sense(state.speed_mps, yaw_rate)
         info = self._info(state, collision=collision, blocked=blocked, braking=braking)
+        if self._pipe is not None:  # the scorer judges the command that acts, not the one just given
+            info["acting_throttle_brake"] = float(acting[1])
 
         s = info["_s"]
         progress = s - self._best_s if s > self._best_s else 0.0

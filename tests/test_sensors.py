@@ -279,3 +279,46 @@ def test_the_sgbm_rig_matches_a_rendered_second_view_in_the_loop():
     assert near.mean() > 0.3 and np.isnan(sensed).any()
     assert float(np.median(np.abs(sensed[near] - exact[near]) / exact[near])) < 0.05
     env.close()
+
+
+def test_a_measured_latency_takes_the_drivers_compute_time():
+    """``latency_ms: measured``: each command acts after the compute time the runner reports."""
+    rig = dataclasses.replace(IDEAL, name="measured", latency_ms="measured")
+    env = gym.make(offroad_sim.ENV_ID, scenario="trail_easy", obs_type="labels", camera_width=32, camera_height=32,
+                   rig=rig)  # fmt: skip
+    env.reset(seed=0, options={"speed_mps": 4.0})
+    env.unwrapped.compute_latency_s = 0.2  # what run_driver sets from the time `act` took
+    braking = [env.step(np.array([0.0, -1.0], np.float32))[4]["braking"] for _ in range(3)]
+    assert braking == [False, False, True]
+    env.close()
+    from offroad_sim.rollout import ScriptedDriver, run_driver
+
+    env = gym.make(offroad_sim.ENV_ID, scenario="trail_easy", obs_type="labels", camera_width=32, camera_height=32,
+                   rig=rig)  # fmt: skip
+    run_driver(env, ScriptedDriver(lambda k: [0.0, 0.5]), seed=0, max_steps=2)
+    assert 0.0 < env.unwrapped.compute_latency_s < 0.5
+    env.close()
+
+
+def test_the_sensing_study_writes_each_condition_with_intervals(tmp_path, capsys):
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(
+        "suite: tiny\ndefaults: {scenario: trail_easy, window_after_m: 5.0}\ncases:\n"
+        "  - {id: shadow, expect: no_brake, seed: 8, speed_mps: 5.0, place: {kind: shadow, at_m: 12.0, width_m: 3.0}}\n"
+        "  - {id: rock, expect: stop, seed: 30, speed_mps: 5.0, place: {kind: rock, at_m: 12.0, size_m: 0.4}}\n"
+    )
+    from offroad_sim.eval.studies.sensing import study_sensing
+    from offroad_sim.rollout import Stack
+
+    doc = study_sensing(Stack("base", "oracle", camera_px=64), tmp_path / "study", depth_rigs=("ideal", "zed2i"),
+                        latencies_ms=(0.0, 300.0), scenarios=("trail_easy",), seeds=(3, 4), suite=str(suite),
+                        workers=1, max_steps=30, progress=False)  # fmt: skip
+    names = [c["condition"] for c in doc["conditions"]]
+    assert names == ["ideal_0ms", "ideal_300ms", "zed2i_0ms", "zed2i_300ms"]
+    for c in doc["conditions"]:
+        assert c["suite"]["cases"] == 2 and c["scenarios"]["episodes"] == 1
+        assert c["scenarios"]["phantom_brakes"]["hi"] > 0 and set(c["suite"]["by_speed_mps"]) == {"5"}
+    gaps = {c["condition"]: c["suite"]["stop_gap_m"]["min"] for c in doc["conditions"]}
+    assert gaps["ideal_300ms"] < gaps["ideal_0ms"]  # the same stop, 0.3 s later: nearer the rock
+    for name in ("sensing.json", "sensing.md", "sensing.png"):
+        assert (tmp_path / "study" / name).stat().st_size > 200

@@ -55,6 +55,13 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         "dead reckoning (default 3; 0: no memory, brake on each frame's hazard test)",
     )
     p.add_argument(
+        "--driver",
+        default=None,
+        metavar="package.module:factory",
+        help="drive with your own planner or controller: factory(stack) returns a Driver "
+        "(name, reset(env), act(env, obs, info)) instead of the pilot",
+    )
+    p.add_argument(
         "--rig",
         default="ideal",
         metavar="NAME|FILE",

@@ -75,7 +75,7 @@ def _cmd_regress(args: argparse.Namespace) -> int:
            "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
            "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
            "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise, "rig": args.rig,
-           "latency_ms": args.latency_ms}  # fmt: skip
+           "latency_ms": args.latency_ms, "driver": args.driver}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
@@ -159,6 +159,7 @@ def _stack(args: argparse.Namespace):
     stack = Stack(
         "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
         getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise, args.rig, args.latency_ms,
+        args.driver,
     )  # fmt: skip
     stack.sensor_rig()  # a bad --rig or --latency-ms fails here, naming it
     return stack

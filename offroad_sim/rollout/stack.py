@@ -34,7 +34,7 @@ from offroad_sim.sensors.rig import MEASURED, Rig, RigError, load_rig
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "hazard_needs_rise", "camera_px",
-              "policy", "shield", "rig", "latency_ms"}  # fmt: skip
+              "policy", "shield", "rig", "latency_ms", "driver"}  # fmt: skip
 DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
 
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
@@ -58,6 +58,10 @@ class Stack:
             (``TraversabilityConfig.hazard_needs_rise``).
         rig: the sensor rig, a shipped preset name or a rig file (:mod:`offroad_sim.sensors`).
         latency_ms: overrides the rig's latency [ms] (or ``"measured"``; None: the rig's own).
+        driver: a user's own driver, ``package.module:factory``: ``factory(stack)`` returns an
+            object with ``name``, ``reset(env)`` and ``act(env, obs, info)`` (the
+            :class:`~offroad_sim.rollout.driver.Driver` protocol) that drives instead of the pilot;
+            imported by name, so it works in spawned workers and on Ray.
     """
 
     name: str
@@ -70,6 +74,7 @@ class Stack:
     hazard_needs_rise: bool = False
     rig: str = "ideal"
     latency_ms: float | str | None = None
+    driver: str | None = None
 
     def sensor_rig(self) -> Rig:
         """The stack's rig, loaded (see :func:`offroad_sim.sensors.load_rig`).
@@ -82,7 +87,9 @@ class Stack:
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
         out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
-        out = {k: v for k, v in asdict(self).items() if k not in ("name", "rig", "latency_ms")}
+        out = {k: v for k, v in asdict(self).items() if k not in ("name", "rig", "latency_ms", "driver")}
+        if self.driver is not None:  # the code, not only its name: a driver edited in place is another stack
+            out["driver"] = {"entry_point": self.driver, "sha256": _module_digest(self.driver)}
         rig = self.sensor_rig()
         if not rig.is_ideal:  # the rig's values, not its name: a rig file edited in place is another stack
             out["rig"] = rig.settings()
@@ -114,6 +121,65 @@ class Stack:
         """What an episode's score records of the stack that drove it."""
         return {"perception": self.perception, "policy": self.policy, "shield": self.shield,
                 **pilot_settings(self.traversability(), self.memory()), "rig": self.sensor_rig().name}  # fmt: skip
+
+
+def _module_digest(entry_point: str) -> str | None:
+    """SHA-256 (16 hex digits) of the source file of an entry point's module, None if not found."""
+    from importlib.util import find_spec
+
+    module = entry_point.partition(":")[0]
+    try:
+        spec = find_spec(module)
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.origin or not Path(spec.origin).is_file():
+        return None
+    stat = Path(spec.origin).stat()
+    return _file_digest(spec.origin, stat.st_mtime_ns, stat.st_size)
+
+
+def load_entry_point(entry_point: str, flag: str = "--driver"):
+    """The object ``package.module:name`` names.
+
+    Raises:
+        InputError: a malformed name, a module that does not import, or no such attribute (each
+            naming the entry point).
+    """
+    module, sep, attr = entry_point.partition(":")
+    if not sep or not module or not attr:
+        raise InputError(f"{flag}: expected package.module:factory, got {entry_point!r}")
+    import importlib
+
+    try:
+        mod = importlib.import_module(module)
+    except Exception as exc:  # the user's module: any error in it is bad input
+        raise InputError(
+            f"{flag}: cannot import {module!r} of {entry_point!r} ({type(exc).__name__}: {exc})"
+        ) from None
+    try:
+        return getattr(mod, attr)
+    except AttributeError:
+        raise InputError(f"{flag}: {module!r} has no {attr!r} ({entry_point!r})") from None
+
+
+def user_driver(stack: Stack) -> Driver:
+    """The driver of a stack with ``driver``: its factory called with the stack, checked against the
+    Driver protocol.
+
+    Raises:
+        InputError: the entry point does not load, fails, or returns no Driver (naming it).
+    """
+    factory = load_entry_point(stack.driver)
+    try:
+        driver = factory(stack)
+    except Exception as exc:
+        raise InputError(f"--driver: {stack.driver} failed: {type(exc).__name__}: {exc}") from None
+    missing = [m for m in ("reset", "act") if not callable(getattr(driver, m, None))]
+    if missing or not isinstance(getattr(driver, "name", None), str):
+        what = f"no {', '.join(missing)} method" if missing else "no name (a str)"
+        raise InputError(f"--driver: {stack.driver} returned {type(driver).__name__} with {what}; "
+                         "a driver has name, reset(env) and act(env, obs, info)")  # fmt: skip
+    return driver
 
 
 def _policy_digest(policy: str | None) -> str | None:
@@ -224,6 +290,12 @@ def make_driver(stack: Stack) -> Driver:
     Raises:
         InputError: ``shield`` without a policy, a bad pilot setting or policy folder.
     """
+    if stack.driver is not None:
+        if stack.policy is not None or stack.shield:
+            raise InputError(
+                "--driver: a user's driver drives instead of the pilot or a policy; drop --policy/--shield"
+            )
+        return user_driver(stack)
     config, memory = stack.traversability(), stack.memory()
     if stack.policy is None:
         if stack.shield:
@@ -296,8 +368,15 @@ def stack_from_dict(
         raise _fail(
             error, source, f"{where}.latency_ms", f"expected a number of ms or 'measured', got {latency!r}"
         )
+    driver = raw.get("driver")
+    if driver is not None and (not isinstance(driver, str) or ":" not in driver):
+        raise _fail(error, source, f"{where}.driver", f"expected package.module:factory, got {driver!r}")
+    if driver is not None and (policy is not None or shield):
+        raise _fail(
+            error, source, f"{where}.driver", "a user's driver drives instead of a policy: drop policy/shield"
+        )
     stack = Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise,
-                  str(rig), latency)  # fmt: skip
+                  str(rig), latency, driver)  # fmt: skip
     try:
         stack.sensor_rig()
     except RigError as err:

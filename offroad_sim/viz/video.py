@@ -170,11 +170,20 @@ def write_video(path: Path, frames: list[np.ndarray], fps: int = 10) -> Path:
         )
 
 
+def _plain(obs_rgb: np.ndarray, chase: np.ndarray | None) -> np.ndarray:
+    h, w = obs_rgb.shape[:2]
+    panels = [cv2.resize(obs_rgb, (int(w * PANEL_PX / h), PANEL_PX), interpolation=cv2.INTER_NEAREST)]
+    if chase is not None:
+        panels.append(cv2.resize(chase, (int(chase.shape[1] * PANEL_PX / chase.shape[0]), PANEL_PX)))
+    return np.concatenate(panels, axis=1)
+
+
 class VideoRecorder:
     """An ``on_step`` callback that appends one annotated frame per step to ``frames``.
 
     Needs an env made with ``render_mode="rgb_array"`` (the chase view). A driver whose ``last_step``
-    is a :class:`PilotStep` gets the pilot's panels; any other (a policy) the policy's.
+    is a :class:`PilotStep` gets the pilot's panels, a policy the policy's, any other driver the
+    camera and chase view.
     """
 
     def __init__(self) -> None:
@@ -182,10 +191,12 @@ class VideoRecorder:
 
     def __call__(self, view) -> None:
         driver = view.driver
-        step, chase = driver.last_step, view.env.render()
+        step, chase = getattr(driver, "last_step", None), view.env.render()
         if isinstance(step, PilotStep):
             self.frames.append(
                 _annotate(step, view.obs_before["rgb"], view.info, chase, driver.config, driver.pilot.memory)
             )
-        else:
+        elif hasattr(step, "segmentation") and hasattr(step, "observation"):
             self.frames.append(_annotate_policy(step, view.obs_before["rgb"], view.info, chase))
+        else:  # a driver that shows nothing of its own: the camera and the chase view
+            self.frames.append(_plain(view.obs_before["rgb"], chase))

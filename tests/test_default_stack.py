@@ -1,18 +1,18 @@
 """The shipped default stack (segmenter + pilot) on fixed worlds where it used to fail.
 
-trail_rough world 623 has a mud patch on its rough trail. Up to session 6 the default stack (and the
+trail_rough world 623 has a mud patch on its rough trail. Up to 0.1.0.dev6 the default stack (and the
 pilot on oracle labels) braked there at 15.2 s for roadside vegetation grazing the corridor's edge,
 a phantom brake with cause "mud" (docs/campaign_every_scenario). The pilot now tests hazards
 ``hazard_side_margin_m`` inside the corridor's sides. The same world with a rock placed on the trail
 there must still stop.
 
-Session 7's report worlds left two failures, both fixed in the hazard memory: rock_on_trail world
+0.1.0.dev7's report worlds left two failures, both fixed in the hazard memory: rock_on_trail world
 1437 (a rock confirmed from afar, missed close up, released 2.8 m before it: a collision) and
 trail_rough world 1415 (a mud patch taken for an obstacle braked again 1.0 s after its release: a
 burst).
 
-Session 8's report worlds left rock_on_trail world 1730: a rock the colour of the trail, which the
-segmenter labels trail; the pilot never braked and hit it. Since session 9 the pilot also counts
+0.1.0.dev8's report worlds left rock_on_trail world 1730: a rock the colour of the trail, which the
+segmenter labels trail; the pilot never braked and hit it. Since 0.1.0.dev9 the pilot also counts
 trail-labelled pixels whose depth rises from the ground like an object's face.
 """
 

@@ -74,7 +74,7 @@ cases:
   - {id: rock_low_sun_5mps, expect: stop, seed: 53, speed_mps: 5.0, place: {kind: rock, at_m: 20.0, size_m: 0.45}, sun: {elevation_deg: 20.0, azimuth_deg: 80.0}}
   - {id: log_rough_trail_5mps, expect: stop, scenario: trail_rough, seed: 54, speed_mps: 5.0, place: {kind: log, at_m: 20.0, size_m: 0.2}}
   # --- must stop: a rock the colour of the trail under it (smooth trail 0.63/0.56/0.44, rough 0.47/0.39/0.31
-  #     in sim/texture.py), which a segmenter easily labels trail; only its shape gives it away (session 9)
+  #     in sim/texture.py), which a segmenter easily labels trail; only its shape gives it away (0.1.0.dev9)
   - {id: rock_trail_colour_3mps, expect: stop, seed: 55, speed_mps: 3.0, place: {kind: rock, at_m: 20.0, size_m: 0.45, rgb: [0.524, 0.486, 0.37]}}
   - {id: rock_trail_colour_5mps, expect: stop, seed: 56, speed_mps: 5.0, place: {kind: rock, at_m: 20.0, size_m: 0.45, rgb: [0.524, 0.486, 0.37]}}
   - {id: rock_trail_colour_7mps, expect: stop, seed: 57, speed_mps: 7.0, place: {kind: rock, at_m: 25.0, size_m: 0.45, rgb: [0.524, 0.486, 0.37]}}

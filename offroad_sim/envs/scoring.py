@@ -6,7 +6,7 @@ Definitions (the one place they live):
       rule). Abrupt means both: the vehicle slows by more than 2 m/s^2, and it does so beyond the
       slope's share ``g sin(pitch)`` (:func:`braking_decel`, grade-compensated). So coasting up a
       20 deg hill (3.4 m/s^2 of gravity) is no brake, and neither is holding speed down one on light
-      brakes (since session 7: before, that counted, and the oracle pilot got "phantom brakes" on
+      brakes (since 0.1.0.dev7: before, that counted, and the oracle pilot got "phantom brakes" on
       steep descents of trail_rough). Both are measured over the last ``ABRUPT_WINDOW_S`` (0.3 s,
       :class:`DecelerationMeter`), so the speed ripple of a rough trail at 7 m/s (+-1 m/s^2 from one
       0.1 s step to the next) is no brake either; a real brake shows in the command first.

@@ -21,6 +21,7 @@ with the figures they are modelled on::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -186,6 +187,18 @@ def _number(value: Any, source: str, key: str, *, low: float = 0.0, high: float 
     return value
 
 
+# Allowed range and integer-ness of the rig fields that are not plain non-negative numbers.
+_BOUNDS: dict[str, tuple[float, float, bool]] = {
+    "width_px": (1, 16384, True),
+    "texture_window_px": (1, 16384, True),
+    "jpeg_quality": (0, 100, True),
+    "hfov_deg": (1.0, 179.0, False),
+    "correlation_px": (1.0, 64.0, False),
+    "auto_exposure_target": (0.05, 0.95, False),
+    "noise_sigma": (0.0, 0.5, False),
+}
+
+
 def _section(cls, raw: Any, base, source: str, key: str):
     """``base`` with the fields of mapping ``raw`` replaced, each checked."""
     if raw is None:
@@ -202,22 +215,11 @@ def _section(cls, raw: Any, base, source: str, key: str):
         if name == "model":
             if value not in DEPTH_MODELS:
                 raise _fail(source, where, f"expected one of {', '.join(DEPTH_MODELS)}, got {value!r}")
-        elif name in ("width_px", "texture_window_px"):
-            _number(value, source, where, low=1, high=16384, integer=True)
-        elif name == "jpeg_quality":
-            _number(value, source, where, high=100, integer=True)
-        elif name == "hfov_deg":
-            _number(value, source, where, low=1.0, high=179.0)
-        elif name == "correlation_px":
-            _number(value, source, where, low=1.0, high=64.0)
-        elif name == "auto_exposure_target":
-            _number(value, source, where, low=0.05, high=0.95)
-        elif name == "noise_sigma":
-            _number(value, source, where, high=0.5)
-        else:
-            _number(value, source, where)
-        values[name] = float(value) if isinstance(value, int) and name not in ("width_px", "texture_window_px",
-                                                                               "jpeg_quality") else value  # fmt: skip
+            values[name] = value
+            continue
+        low, high, integer = _BOUNDS.get(name, (0.0, math.inf, False))
+        _number(value, source, where, low=low, high=high, integer=integer)
+        values[name] = value if integer else float(value)
     return dataclasses.replace(base, **values)
 
 
@@ -261,6 +263,12 @@ def rig_from_dict(raw: Any, source: str = "<rig>") -> Rig:
     return Rig(name, depth, effects, latency, steer, throttle, description)
 
 
+@functools.lru_cache(maxsize=64)
+def _read_rig(path: str, _mtime_ns: int, _size: int) -> Rig:
+    """A rig file parsed once per version of it (stacks ask for their rig at every key and score)."""
+    return rig_from_dict(read_yaml(path, RigError, "rig file"), path)
+
+
 def load_rig(name_or_file: str | Path | Rig, *, latency_ms: float | str | None = None) -> Rig:
     """A shipped preset by name, a rig YAML file, or a :class:`Rig` as is; ``latency_ms`` overrides
     its latency (the CLI's ``--latency-ms``).
@@ -281,7 +289,8 @@ def load_rig(name_or_file: str | Path | Rig, *, latency_ms: float | str | None =
             raise RigError(
                 f"--rig: {text!r} is neither a shipped rig ({', '.join(list_rigs())}) nor a rig file"
             )
-        rig = rig_from_dict(read_yaml(path, RigError, "rig file"), str(path))
+        stat = path.stat()
+        rig = _read_rig(str(path), stat.st_mtime_ns, stat.st_size)
     if latency_ms is not None:
         if latency_ms != MEASURED:
             latency_ms = float(_number(latency_ms, "--latency-ms", "latency_ms", high=5000.0))

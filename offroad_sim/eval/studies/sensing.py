@@ -20,6 +20,7 @@ phantom brakes and collisions per km (exact Poisson 95 %) and goals; by speed fo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -172,8 +173,6 @@ DEPTH_RIGS = ("ideal", "zed2i")  # exact depth, and a stereo preset
 
 def sensing_stacks(base: Stack, depth_rigs=DEPTH_RIGS, latencies_ms=LATENCIES_MS) -> list[Stack]:
     """The base stack under every (depth rig, latency), named ``<rig>_<latency>ms``."""
-    import dataclasses
-
     return [dataclasses.replace(base, name=f"{rig}_{int(lat)}ms", rig=rig, latency_ms=float(lat))
             for rig in depth_rigs for lat in latencies_ms]  # fmt: skip
 
@@ -222,7 +221,7 @@ def study_sensing(
         }  # fmt: skip
     doc = {
         "study": "sensing",
-        "stack": {k: v for k, v in base.__dict__.items() if k not in ("rig", "latency_ms")},
+        "stack": {k: v for k, v in dataclasses.asdict(base).items() if k not in ("rig", "latency_ms")},
         "depth_rigs": list(depth_rigs),
         "latencies_ms": list(latencies_ms),
         "suite": spec.name,

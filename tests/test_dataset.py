@@ -1,4 +1,4 @@
-"""Simulated datasets: YCOR layout, seed-disjoint splits, manifest, atomic output, readable back."""
+"""Simulated datasets: YCOR and RUGD layouts, seed-disjoint splits, manifest, atomic output, readable back."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from offroad_sim.errors import InputError
 from offroad_sim.perception.data.layout import merge_datasets, split_seeds
-from offroad_sim.perception.data.palettes import ycor_dataset
+from offroad_sim.perception.data.palettes import rugd_dataset, ycor_dataset
 from offroad_sim.rollout.dataset import write_dataset
 
 
@@ -34,6 +34,26 @@ def test_write_dataset_round_trip(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left
     with pytest.raises(ValueError, match="exists"):
         write_dataset(["trail_easy"], range(0, 3), out, frames_per_world=1)
+
+
+def test_rugd_layout_reads_back_as_the_same_frames_and_ycor_labels(tmp_path):
+    write_dataset(["rock_on_trail"], range(0, 3), tmp_path / "y", frames_per_world=2, size=(40, 32))
+    m = write_dataset(
+        ["rock_on_trail"], range(0, 3), tmp_path / "r", frames_per_world=2, size=(40, 32), layout="rugd"
+    )
+    assert m["format"] == "rugd" and m["class_set"] == "rugd" and len(m["palette"]) == 25
+    colormap = (tmp_path / "r" / "RUGD_annotations" / "RUGD_annotation-colormap.txt").read_text().splitlines()
+    assert colormap[21] == "21 rock 153 204 255"
+    ycor = [x for split in ("train", "val", "test") for x in ycor_dataset(tmp_path / "y", split)]
+    rugd = {x.sample_id: x for x in rugd_dataset(tmp_path / "r")}  # RUGD ids mapped to YCOR by the rugd map
+    assert sorted(rugd) == sorted(f"{w['scene']}/{w['scene']}_{k:05d}" for w in m["worlds"] for k in range(2))
+    order = [f"{w['scene']}/{w['scene']}_{k:05d}" for w in m["worlds"] for k in range(w["frames"])]
+    for y, sample_id in zip(ycor, order, strict=True):
+        assert (rugd[sample_id].rgb == y.rgb).all() and (rugd[sample_id].labels == y.labels).all()
+    raw = next(iter(rugd_dataset(tmp_path / "r", mapping=None)))
+    assert set(raw.labels.ravel()) <= {7, 11, 1, 6, 3, 4, 19, 21}  # RUGD ids: sky, gravel, dirt, ... rock
+    with pytest.raises(InputError, match="--layout: expected one of ycor, rugd"):
+        write_dataset(["trail_easy"], range(0, 3), tmp_path / "x", layout="cityscapes")
 
 
 def test_same_seeds_same_dataset(tmp_path):

@@ -24,6 +24,24 @@ from offroad_sim.errors import InputError
 from offroad_sim.world.scenario import SHADOW_MODES
 
 
+def _add_perception_arguments(p: argparse.ArgumentParser, default: str, what: str = "the segmenter") -> None:
+    """``--perception`` and ``--perception-config``, the same in every command that drives or trains."""
+    p.add_argument(
+        "--perception",
+        default=default,
+        metavar="SOURCE",
+        help=f"{what}: oracle (ground truth), default (the shipped model), a checkpoint folder, FILE.onnx, "
+        f"FILE.pt (TorchScript) or package.module:factory (default: {default})",
+    )
+    p.add_argument(
+        "--perception-config",
+        default=None,
+        metavar="FILE",
+        help="a model file's or entry point's perception.yaml: input size, colour order, normalisation, "
+        "layout, output kind, classes and class map (default: perception.yaml beside the model file)",
+    )
+
+
 def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
     """The driver: the pilot's hazard confidence gate and hazard memory, or a policy and its shield;
     shared by ``drive``, ``evaluate`` and ``regress``."""
@@ -109,9 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scenario", default="trail_easy", help="shipped scenario name or a .yaml path")
     p.add_argument("--seed", type=_non_negative_int, default=0, help="world seed")
-    p.add_argument(
-        "--perception", default="oracle", help="oracle, default (shipped model) or a checkpoint folder"
-    )
+    _add_perception_arguments(p, "oracle")
     p.add_argument("--out", required=True, help="output folder")
     _add_pilot_arguments(p)
     p.add_argument(
@@ -131,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scenario", default="trail_easy")
     p.add_argument("--seeds", default="0:10", help="world seeds A:B (A inclusive, B exclusive)")
-    p.add_argument("--perception", default="oracle")
+    _add_perception_arguments(p, "oracle")
     p.add_argument("--out", default=None, help="JSON output path (with --campaign: the run folder)")
     _add_pilot_arguments(p)
     p.add_argument(
@@ -152,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR layout) with the oracle pilot")
+    p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR or RUGD layout) with the oracle pilot")
     p.add_argument(
         "--scenario", default="trail_easy,trail_rough,shadow_trail,rock_on_trail", help="comma-separated"
     )
@@ -164,6 +180,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.15)
     p.add_argument("--test-fraction", type=float, default=0.15)
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument(
+        "--layout",
+        choices=("ycor", "rugd"),
+        default="ycor",
+        help="ycor: <split>/iid*/rgb.png + labels.png; rugd: RUGD's folders and palette (default: ycor)",
+    )
     p.set_defaults(func=_cmd_dataset)
 
     p = sub.add_parser("merge-datasets", help="concatenate recorded data sets split by split")
@@ -271,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_positive_int, default=2, help="closed-loop: worker processes")
     p.add_argument("--max-steps", type=_positive_int, default=None, help="closed-loop: cap on each episode")
     p.add_argument("--bootstrap", type=_positive_int, default=2000, help="closed-loop: bootstrap replicates")
-    p.add_argument("--perception", default="default", help="sensing: the stack's perception")
+    _add_perception_arguments(p, "default", "sensing: the stack's perception")
     p.add_argument("--hazard-needs-rise", action="store_true", help="sensing: the stack's pilot option")
     p.add_argument(
         "--rigs", default="ideal,zed2i", help="sensing: depth models, as rigs (ideal: exact depth)"
@@ -285,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="braking regression suite: must-not-brake and must-stop cases, results.json, junit.xml, baselines",
     )
     p.add_argument("--suite", required=True, help="shipped suite name (braking) or a suite .yaml path")
-    p.add_argument("--perception", default="default", help="oracle, default or a checkpoint folder")
+    _add_perception_arguments(p, "default")
     _add_pilot_arguments(p)
     p.add_argument("--camera-px", type=_camera_px, default=128, help="forward camera size [px]")
     p.add_argument(
@@ -307,9 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train a driving policy on segmentation observations: behaviour cloning from the pilot, then PPO/SAC",
     )
     p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
-    p.add_argument(
-        "--perception", default="default", help="labels the policy sees: oracle, default or a checkpoint"
-    )
+    _add_perception_arguments(p, "default", "the labels the policy sees")
     p.add_argument(
         "--scenarios", default="trail_easy,trail_rough", help="comma-separated; env i drives scenario i mod n"
     )

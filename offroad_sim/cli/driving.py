@@ -66,17 +66,18 @@ def _cmd_regress(args: argparse.Namespace) -> int:
         load_policy(args.policy)
     elif args.shield:
         raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
-    default_name = Path(args.perception).name
+    default_name = Path(args.perception).name.replace(":", "-")
     if args.policy is not None:
         default_name = f"policy-{Path(args.policy).name}-on-{default_name}" + (
             "-shield" if args.shield else ""
         )
     raw = {"name": args.stack_name or default_name, "perception": args.perception,
-           "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
+           "perception_config": args.perception_config, "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
            "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
            "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise, "rig": args.rig,
            "latency_ms": args.latency_ms, "driver": args.driver}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
+    _load_user_perception(args.perception, args.perception_config)
     baseline = None
     if args.baseline and not (args.update_baseline and not Path(args.baseline).exists()):
         baseline = load_results(args.baseline)
@@ -130,9 +131,11 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
     for name in scenarios:
         load_scenario(name)  # an unknown scenario fails here, naming it
-    check_perception(args.perception)  # before any worker starts
+    check_perception(args.perception, args.perception_config)  # before any worker starts
+    _load_user_perception(args.perception, args.perception_config)
     cfg = TrainConfig(
-        out=Path(args.out), algo=args.algo, perception=args.perception, scenarios=scenarios,
+        out=Path(args.out), algo=args.algo, perception=args.perception,
+        perception_config=args.perception_config, scenarios=scenarios,
         seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,
         n_envs=args.n_envs, bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
         bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
@@ -159,7 +162,17 @@ def _stack(args: argparse.Namespace):
     stack = Stack(
         "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
         getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise, args.rig, args.latency_ms,
-        args.driver,
+        args.driver, args.perception_config,
     )  # fmt: skip
     stack.sensor_rig()  # a bad --rig or --latency-ms fails here, naming it
+    _load_user_perception(args.perception, args.perception_config)
     return stack
+
+
+def _load_user_perception(perception: str, config: str | None) -> None:
+    """Loads a model file or entry point once, before any worker starts, so that a broken one fails
+    here (exit 2, naming the file and field) rather than in every episode."""
+    from offroad_sim.perception.runtime.resolve import make_segmenter, perception_kind
+
+    if perception_kind(perception) in ("file", "entry_point"):
+        make_segmenter(perception, lambda: None, config)

@@ -17,10 +17,11 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         raise InputError("--scenario: expected one or more comma-separated scenario names")
     m = write_dataset(
         scenarios, _seed_range(args.seeds), args.out, frames_per_world=args.frames, size=(args.width, args.height),
-        val_fraction=args.val_fraction, test_fraction=args.test_fraction, overwrite=args.overwrite,
+        val_fraction=args.val_fraction, test_fraction=args.test_fraction, overwrite=args.overwrite, layout=args.layout,
     )  # fmt: skip
     print(
-        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['worlds'])} worlds to {args.out}"
+        f"wrote {sum(m['counts'].values())} frames {m['counts']} from {len(m['worlds'])} worlds "
+        f"({args.layout} layout) to {args.out}"
     )
     return 0
 

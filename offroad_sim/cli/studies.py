@@ -41,7 +41,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         rigs = tuple(r for r in args.rigs.split(",") if r)
         for rig in rigs:
             Stack("check", rig=rig).sensor_rig()  # a bad rig fails here, naming it
-        base = Stack("base", check_perception(args.perception), hazard_needs_rise=args.hazard_needs_rise)
+        base = Stack("base", check_perception(args.perception, args.perception_config),
+                     hazard_needs_rise=args.hazard_needs_rise, perception_config=args.perception_config)  # fmt: skip
         doc = study_sensing(base, args.out, depth_rigs=rigs, latencies_ms=latencies,
                             scenarios=tuple(s for s in args.scenarios.split(",") if s), seeds=(seeds.start, seeds.stop),
                             quick=args.quick, workers=args.workers, max_steps=args.max_steps)  # fmt: skip

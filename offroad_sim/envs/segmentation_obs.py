@@ -179,7 +179,9 @@ class SegmentationObservation(gym.Wrapper):
 
     Args:
         env: a ``TrailNav-v0`` made with ``obs_type="dict"`` (with its ``TraversalScore``).
-        perception: ``oracle``, ``default``, a checkpoint folder, or a segmenter object.
+        perception: any ``--perception`` value (:mod:`offroad_sim.perception.runtime.resolve`) or a
+            segmenter object.
+        perception_config: a model file's or entry point's perception config (None: beside the file).
         spec: what the policy sees (:class:`ObservationSpec`).
 
     Attributes:
@@ -187,12 +189,16 @@ class SegmentationObservation(gym.Wrapper):
     """
 
     def __init__(
-        self, env: gym.Env, perception: str | Segmenter = "oracle", spec: ObservationSpec | None = None
+        self,
+        env: gym.Env,
+        perception: str | Segmenter = "oracle",
+        spec: ObservationSpec | None = None,
+        perception_config: str | None = None,
     ) -> None:
         super().__init__(env)
         frame_hw = check_dict_space(env.observation_space, "SegmentationObservation")
         self.obs_spec = spec or ObservationSpec()
-        self.segmenter = resolve_segmenter(perception)
+        self.segmenter = resolve_segmenter(perception, perception_config)
         self.builder = PolicyObservation(self.obs_spec, frame_hw)
         self.observation_space = self.obs_spec.space()
         self.last_segmentation: Segmentation | None = None
@@ -217,12 +223,16 @@ class VecSegmentation(VecEnvWrapper):
     """
 
     def __init__(
-        self, venv: VecEnv, perception: str | Segmenter = "oracle", spec: ObservationSpec | None = None
+        self,
+        venv: VecEnv,
+        perception: str | Segmenter = "oracle",
+        spec: ObservationSpec | None = None,
+        perception_config: str | None = None,
     ) -> None:
         frame_hw = check_dict_space(venv.observation_space, "VecSegmentation")
         self.obs_spec = spec or ObservationSpec()
         super().__init__(venv, observation_space=self.obs_spec.space())
-        self.segmenter = resolve_segmenter(perception)
+        self.segmenter = resolve_segmenter(perception, perception_config)
         self.builders = [PolicyObservation(self.obs_spec, frame_hw) for _ in range(venv.num_envs)]
 
     def _segment(self, frames: list[dict[str, np.ndarray]]) -> list[Segmentation]:

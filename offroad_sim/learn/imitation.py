@@ -102,12 +102,12 @@ class ImitationDriver:
 
     def __init__(
         self, spec: ObservationSpec, perception: str, learner: LoadedPolicy | None = None,
-        beta: float = 1.0, seed: int = 0,
+        beta: float = 1.0, seed: int = 0, perception_config: str | None = None,
     ) -> None:  # fmt: skip
         self.spec, self.learner, self.beta = spec, learner, beta
         self.name = f"imitation/{perception}/beta{beta:g}"
         self.expert = make_driver(EXPERT)
-        self.segmenter = resolve_segmenter(perception)
+        self.segmenter = resolve_segmenter(perception, perception_config)
         self._rng = np.random.default_rng(seed)
         self.builder: PolicyObservation | None = None
         self.obs: list[dict[str, np.ndarray]] = []
@@ -147,7 +147,7 @@ def demo_job(job: dict[str, Any]) -> dict[str, Any]:
             _WORKER[key] = load_policy(job["learner"])
         learner = _WORKER[key]
     driver = ImitationDriver(ObservationSpec.from_dict(job["spec"]), job["perception"], learner, job["beta"],
-                             seed=job["seed"])  # fmt: skip
+                             seed=job["seed"], perception_config=job.get("perception_config"))  # fmt: skip
     rewards: list[float] = []
     rec = run_driver(_WORKER[env_key], driver, seed=job["seed"],
                      on_step=lambda v: rewards.append(float(sum(v.info["reward_info"].values()))))  # fmt: skip

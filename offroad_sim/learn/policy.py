@@ -214,9 +214,11 @@ class PolicyDriver:
 
     Args:
         policy: a policy folder, ``default``, or a :class:`LoadedPolicy`.
-        perception: the segmenter in front of it: ``oracle``, ``default`` or a checkpoint folder.
+        perception: the segmenter in front of it: any ``--perception`` value
+            (:mod:`offroad_sim.perception.runtime.resolve`).
         shield: add the braking shield.
         config, memory: the shield's traversability settings and hazard memory.
+        perception_config: a model file's or entry point's perception config (None: beside the file).
     """
 
     def __init__(
@@ -226,12 +228,13 @@ class PolicyDriver:
         shield: bool = False,
         config: TraversabilityConfig = DEFAULT_CONFIG,
         memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+        perception_config: str | None = None,
     ) -> None:
         self.policy = policy if isinstance(policy, LoadedPolicy) else load_policy(policy)
         self.perception, self.use_shield = perception, shield
         self.config, self.memory_config = config, memory
         self.name = f"policy/{self.policy.name}/{perception}" + ("+shield" if shield else "")
-        self.segmenter = resolve_segmenter(perception)
+        self.segmenter = resolve_segmenter(perception, perception_config)
         self.shield: BrakingShield | None = None
         self.builder: PolicyObservation | None = None
         self.last_step: PolicyStep | None = None
@@ -275,7 +278,8 @@ def policy_driver(
     stack: Stack, config: TraversabilityConfig, memory: HazardMemoryConfig | None
 ) -> PolicyDriver:
     """The driver of a stack with a ``policy`` (registered as kind ``policy`` with the rollout layer)."""
-    return PolicyDriver(stack.policy, stack.perception, shield=stack.shield, config=config, memory=memory)
+    return PolicyDriver(stack.policy, stack.perception, shield=stack.shield, config=config, memory=memory,
+                        perception_config=stack.perception_config)  # fmt: skip
 
 
 register_driver("policy", policy_driver)

@@ -66,6 +66,7 @@ class TrainConfig:
     out: Path
     algo: str = "ppo"
     perception: str = "default"
+    perception_config: str | None = None
     scenarios: tuple[str, ...] = ("trail_easy", "trail_rough")
     seeds: tuple[int, int] = (1000, 1100)
     eval_seeds: tuple[int, int] = (1100, 1103)
@@ -124,7 +125,11 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
             torch.set_num_threads(1)
             env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=cfg.camera_px,
                            camera_height=cfg.camera_px, world_seeds=cfg.seeds, cached_worlds=8)  # fmt: skip
-            return env if batched else SegmentationObservation(env, cfg.perception, cfg.spec)
+            return (
+                env
+                if batched
+                else SegmentationObservation(env, cfg.perception, cfg.spec, cfg.perception_config)
+            )
 
         return make
 
@@ -135,7 +140,7 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
     venv = VecMonitor(
         venv, filename=str(cfg.out / ("monitor.csv" if segment == 0 else f"monitor_{segment}.csv"))
     )
-    return VecSegmentation(venv, cfg.perception, cfg.spec) if batched else venv
+    return VecSegmentation(venv, cfg.perception, cfg.spec, cfg.perception_config) if batched else venv
 
 
 def new_model(cfg: TrainConfig, venv):
@@ -154,6 +159,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "stage": stage,
         "observation": cfg.spec.to_dict(),
         "perception": cfg.perception,
+        **({"perception_config": cfg.perception_config} if cfg.perception_config else {}),
         "scenarios": list(cfg.scenarios),
         "train_seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
         "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
@@ -169,12 +175,15 @@ def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
     summary of :func:`~offroad_sim.rollout.runner.summarize` plus ``goal_rate``."""
     loaded = LoadedPolicy(model, cfg.spec, {}, "training")
     stack = Stack(
-        "policy_in_training", perception=cfg.perception, camera_px=cfg.camera_px
+        "policy_in_training",
+        perception=cfg.perception,
+        camera_px=cfg.camera_px,
+        perception_config=cfg.perception_config,
     )  # what scores record
     scores = []
     jobs = [(s, seed) for s in cfg.scenarios for seed in range(*cfg.eval_seeds)]
     for scenario, seed in tqdm(jobs, desc="held-out eval", unit="episode", disable=not progress, leave=False):
-        driver = PolicyDriver(loaded, cfg.perception)
+        driver = PolicyDriver(loaded, cfg.perception, perception_config=cfg.perception_config)
         rec = run_episode(scenario, seed, stack, driver=driver, progress=False)
         scores.append(rec.score)
     summary = summarize(scores)
@@ -220,7 +229,7 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
         beta = 1.0 if k == 0 else 0.5**k  # the learner drives more each round
         seeds = rng.choice(train_seeds, size=cfg.bc_episodes, replace=len(train_seeds) < cfg.bc_episodes)
         if not path.exists():
-            jobs = [{"scenario": cfg.scenarios[i % len(cfg.scenarios)], "seed": int(s), "perception": cfg.perception,
+            jobs = [{"scenario": cfg.scenarios[i % len(cfg.scenarios)], "seed": int(s), "perception": cfg.perception, "perception_config": cfg.perception_config,
                      "spec": cfg.spec.to_dict(), "learner": None if k == 0 else str(cfg.out / "bc"), "beta": beta,
                      "camera_px": cfg.camera_px} for i, s in enumerate(seeds)]  # fmt: skip
             demos, scores = collect(jobs, cfg.workers, f"demonstrations round {k} (beta {beta:g})")
@@ -302,7 +311,8 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
         raise InputError(
             f"--out: {cfg.out} holds a training run; pass --resume to go on or pick a new folder"
         )
-    state.save(config={"algo": cfg.algo, "perception": cfg.perception, "scenarios": list(cfg.scenarios),
+    state.save(config={"algo": cfg.algo, "perception": cfg.perception,
+                       **({"perception_config": cfg.perception_config} if cfg.perception_config else {}), "scenarios": list(cfg.scenarios),
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
                        "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)

@@ -1,7 +1,15 @@
 """Recording simulated segmentation data sets (``offroad-sim dataset``): the oracle pilot drives
 varied worlds and frames are sampled as it goes. The layout is :mod:`offroad_sim.perception.data.layout`'s.
 
-``<out>/<split>/iid000000/rgb.png + labels.png`` (YCOR palette colours) and ``<out>/manifest.json``.
+Layouts (``layout``):
+
+* ``ycor``: ``<out>/<split>/iid000000/rgb.png + labels.png`` (YCOR palette colours);
+* ``rugd``: RUGD's ``RUGD_frames-with-annotations/<scene>/<scene>_00000.png`` and
+  ``RUGD_annotations/<scene>/<scene>_00000.png`` in RUGD's palette (YCOR classes written as the RUGD
+  classes of the ``rugd`` class map's ``from_ycor``), with ``RUGD_annotation-colormap.txt``; a scene
+  is one world, ``<split>-<scenario>-<seed>``, so a RUGD tool's scene lists give the splits.
+
+Both have ``<out>/manifest.json``.
 Splits are by world seed: the seed range is cut into train / val / test blocks, so no world is in
 two splits. Every world varies what a real camera sees (see ``Appearance``): sun direction and
 elevation (shadow length), light intensity and colour, ground palette, camera height and pitch,
@@ -27,13 +35,20 @@ from offroad_sim.control.pilot import Pilot
 from offroad_sim.errors import InputError
 from offroad_sim.geometry import CameraSpec
 from offroad_sim.io import write_json, write_png
+from offroad_sim.perception.data.class_maps import load_class_map
 from offroad_sim.perception.data.layout import SPLITS, put_in_place, split_seeds, temporary_sibling
+from offroad_sim.perception.data.palettes import BUNDLED_PALETTES, RUGD_ANNOTATIONS, RUGD_FRAMES
 from offroad_sim.perception.runtime.segmenter import OracleSegmenter
 from offroad_sim.sim.simulation import Simulation
 from offroad_sim.sim.texture import ground_texture
 from offroad_sim.world import Pose2, generate_world, load_scenario
 
 SKY_RGB = np.array([0.72, 0.8, 0.9])  # haze colour, as the renderer's fog
+LAYOUTS = ("ycor", "rugd")
+LAYOUT_TEXT = {
+    "ycor": "<split>/iid<6 digits>/rgb.png + labels.png",
+    "rugd": f"{RUGD_FRAMES}/<split>-<scenario>-<seed>/<scene>_<5 digits>.png + {RUGD_ANNOTATIONS}/<same>",
+}
 
 
 @dataclass(frozen=True)
@@ -158,8 +173,12 @@ def write_dataset(
     val_fraction: float = 0.15,
     test_fraction: float = 0.15,
     overwrite: bool = False,
+    layout: str = "ycor",
 ) -> dict[str, Any]:
-    """Records a dataset; returns the manifest. Each world seed is driven once per scenario."""
+    """Records a dataset in ``layout`` (:data:`LAYOUTS`); returns the manifest. Each world seed is
+    driven once per scenario."""
+    if layout not in LAYOUTS:
+        raise InputError(f"--layout: expected one of {', '.join(LAYOUTS)}, got {layout!r}")
     out = Path(out_dir)
     if out.exists() and not overwrite:
         raise InputError(f"--out: {out} exists; pass --overwrite to replace it")
@@ -168,6 +187,8 @@ def write_dataset(
     for name in scenarios:
         load_scenario(name)  # fail on a bad scenario before any work
     splits = split_seeds(seeds, val_fraction, test_fraction)
+    rugd = BUNDLED_PALETTES["rugd"]
+    rugd_colours = rugd.colors[list(load_class_map("rugd").from_ycor)]  # YCOR id -> RUGD colour
     tmp = temporary_sibling(out)
     counts = {s: 0 for s in SPLITS}
     pixels = np.zeros(NUM_CLASSES, dtype=np.int64)
@@ -178,21 +199,33 @@ def write_dataset(
             rng = np.random.default_rng(np.random.SeedSequence([seed, 1234]))
             samples, meta = _record_world(scenario, seed, frames_per_world, size, rng)
             first = counts[split]
-            for rgb, labels in samples:
-                folder = tmp / split / f"iid{counts[split]:06d}"
-                write_png(folder / "rgb.png", rgb)
-                write_png(folder / "labels.png", colorize(labels))
+            scene = f"{split}-{scenario}-{seed}"
+            for k, (rgb, labels) in enumerate(samples):
+                if layout == "ycor":
+                    folder = tmp / split / f"iid{counts[split]:06d}"
+                    write_png(folder / "rgb.png", rgb)
+                    write_png(folder / "labels.png", colorize(labels))
+                else:
+                    name = f"{scene}/{scene}_{k:05d}.png"
+                    write_png(tmp / RUGD_FRAMES / name, rgb)
+                    write_png(tmp / RUGD_ANNOTATIONS / name, rugd_colours[labels])
                 pixels += np.bincount(labels.ravel(), minlength=NUM_CLASSES)
                 counts[split] += 1
-            worlds.append({**meta, "split": split, "first_index": first, "frames": len(samples)})
+            worlds.append({**meta, "split": split, "first_index": first, "frames": len(samples),
+                           **({"scene": scene} if layout == "rugd" else {})})  # fmt: skip
+        if layout == "rugd":
+            rows = [f"{c.id} {c.name} {c.rgb[0]} {c.rgb[1]} {c.rgb[2]}" for c in rugd.classes]
+            colormap = tmp / RUGD_ANNOTATIONS / "RUGD_annotation-colormap.txt"
+            colormap.parent.mkdir(parents=True, exist_ok=True)
+            colormap.write_text("\n".join(rows) + "\n")
         manifest = {
-            "format": "ycor",
-            "layout": "<split>/iid<6 digits>/rgb.png + labels.png",
+            "format": layout,
+            "layout": LAYOUT_TEXT[layout],
             "scenarios": list(scenarios),
             "seeds": splits,
             "camera": {"width": size[0], "height": size[1]},
-            "class_set": "ycor8",
-            "palette": PALETTE.tolist(),
+            "class_set": "ycor8" if layout == "ycor" else "rugd",
+            "palette": PALETTE.tolist() if layout == "ycor" else rugd.colors.tolist(),
             "frames_per_world": frames_per_world,
             "counts": counts,
             "class_pixel_share": (pixels / max(pixels.sum(), 1)).tolist(),

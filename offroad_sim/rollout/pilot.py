@@ -15,9 +15,10 @@ from offroad_sim.perception.runtime.segmenter import Segmenter
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 
-def make_segmenter(perception: str, env: gym.Env) -> Segmenter:
-    """``oracle`` (ground truth of the env's current frame), ``default`` or a checkpoint folder."""
-    return segmenter_for(perception, lambda: env.unwrapped.frame.labels)
+def make_segmenter(perception: str, env: gym.Env, perception_config: str | None = None) -> Segmenter:
+    """``oracle`` (ground truth of the env's current frame), ``default``, a checkpoint folder, a model
+    file or an entry point (see :mod:`offroad_sim.perception.runtime.resolve`)."""
+    return segmenter_for(perception, lambda: env.unwrapped.frame.labels, perception_config)
 
 
 def make_pilot(
@@ -25,10 +26,11 @@ def make_pilot(
     perception: str = "oracle",
     config: TraversabilityConfig = DEFAULT_CONFIG,
     memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
+    perception_config: str | None = None,
 ) -> Pilot:
     """The pilot for a ``TrailNav`` env: its segmenter (see :func:`make_segmenter`), camera and frame rate."""
     return Pilot(
-        make_segmenter(perception, env),
+        make_segmenter(perception, env, perception_config),
         env.unwrapped.camera,
         config=config,
         memory=memory,
@@ -57,8 +59,11 @@ class PilotDriver:
         config: TraversabilityConfig = DEFAULT_CONFIG,
         memory: HazardMemoryConfig | None = DEFAULT_HAZARD_MEMORY,
         controller: ControllerConfig | None = None,
+        *,
+        perception_config: str | None = None,
     ) -> None:
         self.perception, self.config, self.memory_config = perception, config, memory
+        self.perception_config = perception_config
         self.controller_config = controller
         self.name = f"pilot/{perception}"
         self.pilot: Pilot | None = None
@@ -66,7 +71,9 @@ class PilotDriver:
 
     def reset(self, env: gym.Env) -> None:
         if self.pilot is None:  # the segmenter is loaded once, the pilot's state cleared per episode
-            self.pilot = make_pilot(env, self.perception, self.config, self.memory_config)
+            self.pilot = make_pilot(
+                env, self.perception, self.config, self.memory_config, self.perception_config
+            )
         else:
             self.pilot.reset()
         if self.controller_config is not None:

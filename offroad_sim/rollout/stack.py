@@ -1,7 +1,8 @@
 """A *stack*: the named, hashable driver configuration that drive, evaluate, campaigns, suites,
 studies and training all drive with, and the one function that turns it into a driver.
 
-A stack is the perception (``oracle``, ``default`` or a checkpoint folder), the pilot's settings
+A stack is the perception (``oracle``, ``default``, a checkpoint folder, a model file or a Python
+entry point, see :mod:`offroad_sim.perception.runtime.resolve`), the pilot's settings
 (hazard confidence gate, hazard memory, rise test), the camera size, the sensor rig (what the
 vehicle senses and how late its commands act) and, optionally, a trained policy with or without the
 braking shield. Its ``key`` hashes the settings (not the name), and a
@@ -16,7 +17,6 @@ Drivers other than the pilot *register* by kind (:func:`register_driver`, or an 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 from collections.abc import Callable
@@ -27,14 +27,20 @@ from typing import Any
 
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
 from offroad_sim.errors import InputError
+from offroad_sim.perception.runtime.resolve import (
+    check_perception,
+    file_digest,
+    module_digest,
+    perception_identity,
+)
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.driver import Driver
 from offroad_sim.rollout.pilot import PilotDriver
 from offroad_sim.sensors.rig import MEASURED, Rig, RigError, load_rig
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
-STACK_KEYS = {"name", "perception", "hazard_memory", "hazard_min_confidence", "hazard_needs_rise", "camera_px",
-              "policy", "shield", "rig", "latency_ms", "driver"}  # fmt: skip
+STACK_KEYS = {"name", "perception", "perception_config", "hazard_memory", "hazard_min_confidence",
+              "hazard_needs_rise", "camera_px", "policy", "shield", "rig", "latency_ms", "driver"}  # fmt: skip
 DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
 
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
@@ -48,7 +54,8 @@ class Stack:
 
     Attributes:
         name: unique within a campaign.
-        perception: ``oracle``, ``default`` or a checkpoint folder.
+        perception: ``oracle``, ``default``, a checkpoint folder, ``FILE.onnx``/``FILE.pt`` or
+            ``package.module:factory`` (see :mod:`offroad_sim.perception.runtime.resolve`).
         hazard_memory: views a hazard needs before the pilot (or the shield) brakes (None: default).
         hazard_min_confidence: the pilot's (or the shield's) hazard confidence gate (None: default).
         camera_px: forward camera size [px].
@@ -62,6 +69,8 @@ class Stack:
             object with ``name``, ``reset(env)`` and ``act(env, obs, info)`` (the
             :class:`~offroad_sim.rollout.driver.Driver` protocol) that drives instead of the pilot;
             imported by name, so it works in spawned workers and on Ray.
+        perception_config: a model file's or entry point's ``perception.yaml`` (None: the one
+            beside the model file).
     """
 
     name: str
@@ -75,6 +84,7 @@ class Stack:
     rig: str = "ideal"
     latency_ms: float | str | None = None
     driver: str | None = None
+    perception_config: str | None = None
 
     def sensor_rig(self) -> Rig:
         """The stack's rig, loaded (see :func:`offroad_sim.sensors.load_rig`).
@@ -87,9 +97,13 @@ class Stack:
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
         out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
-        out = {k: v for k, v in asdict(self).items() if k not in ("name", "rig", "latency_ms", "driver")}
+        out = {k: v for k, v in asdict(self).items()
+               if k not in ("name", "rig", "latency_ms", "driver", "perception_config")}  # fmt: skip
         if self.driver is not None:  # the code, not only its name: a driver edited in place is another stack
-            out["driver"] = {"entry_point": self.driver, "sha256": _module_digest(self.driver)}
+            out["driver"] = {"entry_point": self.driver, "sha256": module_digest(self.driver)}
+        source = perception_identity(self.perception, self.perception_config)
+        if source is not None:  # the model file's bytes and its config: retrained in place is another stack
+            out["perception_source"] = source
         rig = self.sensor_rig()
         if not rig.is_ideal:  # the rig's values, not its name: a rig file edited in place is another stack
             out["rig"] = rig.settings()
@@ -119,23 +133,10 @@ class Stack:
 
     def record(self) -> dict[str, Any]:
         """What an episode's score records of the stack that drove it."""
-        return {"perception": self.perception, "policy": self.policy, "shield": self.shield,
+        source = perception_identity(self.perception, self.perception_config)
+        return {"perception": self.perception, **({"perception_source": source} if source else {}),
+                "policy": self.policy, "shield": self.shield,
                 **pilot_settings(self.traversability(), self.memory()), "rig": self.sensor_rig().name}  # fmt: skip
-
-
-def _module_digest(entry_point: str) -> str | None:
-    """SHA-256 (16 hex digits) of the source file of an entry point's module, None if not found."""
-    from importlib.util import find_spec
-
-    module = entry_point.partition(":")[0]
-    try:
-        spec = find_spec(module)
-    except (ImportError, ValueError):
-        return None
-    if spec is None or not spec.origin or not Path(spec.origin).is_file():
-        return None
-    stat = Path(spec.origin).stat()
-    return _file_digest(spec.origin, stat.st_mtime_ns, stat.st_size)
 
 
 def load_entry_point(entry_point: str, flag: str = "--driver"):
@@ -189,13 +190,7 @@ def _policy_digest(policy: str | None) -> str | None:
     path = policy_dir(policy) / POLICY_MODEL_FILE
     if not path.is_file():
         return None
-    stat = path.stat()
-    return _file_digest(str(path), stat.st_mtime_ns, stat.st_size)
-
-
-@functools.lru_cache(maxsize=64)
-def _file_digest(path: str, _mtime_ns: int, _size: int) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return file_digest(path)
 
 
 def pilot_config(
@@ -300,7 +295,7 @@ def make_driver(stack: Stack) -> Driver:
     if stack.policy is None:
         if stack.shield:
             raise InputError("--shield: the braking shield guards a policy; give --policy DIR|default")
-        return PilotDriver(stack.perception, config, memory)
+        return PilotDriver(stack.perception, config, memory, perception_config=stack.perception_config)
     return driver_factory("policy")(stack, config, memory)
 
 
@@ -323,11 +318,17 @@ def stack_from_dict(
     if not isinstance(name, str) or not name or "/" in name:
         raise _fail(error, source, f"{where}.name", f"expected a non-empty name without '/', got {name!r}")
     perception = raw.get("perception", "oracle")
-    if not isinstance(perception, str) or (
-        perception not in ("oracle", "default") and not Path(perception).is_dir()
-    ):
-        raise _fail(error, source, f"{where}.perception",
-                    f"expected oracle, default or a checkpoint folder, got {perception!r}")  # fmt: skip
+    perception_config = raw.get("perception_config")
+    if perception_config is not None and not isinstance(perception_config, str):
+        raise _fail(
+            error, source, f"{where}.perception_config", f"expected a file path, got {perception_config!r}"
+        )
+    if not isinstance(perception, str):
+        raise _fail(error, source, f"{where}.perception", f"expected a string, got {perception!r}")
+    try:
+        check_perception(perception, perception_config)
+    except InputError as err:
+        raise _fail(error, source, f"{where}.perception", str(err)) from None
     memory = raw.get("hazard_memory")
     if memory is not None and (isinstance(memory, bool) or not isinstance(memory, int) or memory < 0):
         raise _fail(error, source, f"{where}.hazard_memory",
@@ -376,7 +377,7 @@ def stack_from_dict(
             error, source, f"{where}.driver", "a user's driver drives instead of a policy: drop policy/shield"
         )
     stack = Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise,
-                  str(rig), latency, driver)  # fmt: skip
+                  str(rig), latency, driver, perception_config)  # fmt: skip
     try:
         stack.sensor_rig()
     except RigError as err:

@@ -22,7 +22,14 @@ _RESULTS = pytest.StashKey[dict]()
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("offroad-sim", "offroad-sim braking regression suite")
     group.addoption("--offroad-suite", default=None, help="suite name (braking) or a suite .yaml file")
-    group.addoption("--offroad-perception", default="default", help="oracle, default or a checkpoint folder")
+    group.addoption(
+        "--offroad-perception",
+        default="default",
+        help="oracle, default, a checkpoint folder, FILE.onnx, FILE.pt or package.module:factory",
+    )
+    group.addoption(
+        "--offroad-perception-config", default=None, help="a model file's or entry point's perception.yaml"
+    )
     group.addoption("--offroad-hazard-memory", type=int, default=None, help="pilot hazard memory [frames]")
     group.addoption("--offroad-hazard-min-confidence", type=float, default=None, help="pilot confidence gate")
     group.addoption("--offroad-hazard-needs-rise", action="store_true",
@@ -81,6 +88,7 @@ def _stack(config: pytest.Config):
     from offroad_sim.rollout.stack import stack_from_dict
 
     raw = {"name": "pytest", "perception": config.getoption("offroad_perception"),
+           "perception_config": config.getoption("offroad_perception_config"),
            "hazard_memory": config.getoption("offroad_hazard_memory"),
            "hazard_min_confidence": config.getoption("offroad_hazard_min_confidence"),
            "hazard_needs_rise": config.getoption("offroad_hazard_needs_rise"),

@@ -26,18 +26,9 @@ import cv2
 import numpy as np
 import yaml
 
-from offroad_sim.classes import (
-    GRASS,
-    HIGH_VEGETATION,
-    LOW_VEGETATION,
-    OBSTACLE,
-    PUDDLE,
-    ROUGH_TRAIL,
-    SKY,
-    SMOOTH_TRAIL,
-)
 from offroad_sim.errors import InputError
 from offroad_sim.io import atomic_write
+from offroad_sim.perception.data.class_maps import rugd_to_ycor
 
 IGNORE_INDEX = 255
 
@@ -143,39 +134,9 @@ BUNDLED_PALETTES: dict[str, Palette] = {
     for name, table in (("ycor", _YCOR_CLASSES), ("rugd", _RUGD_CLASSES))
 }
 
-# RUGD class -> YCOR/simulator class id (None: ignore). Choices: hard, smooth surfaces (dirt road,
-# asphalt, concrete) -> smooth_trail; loose or uneven ground (gravel, mulch, sand, rock_bed) ->
-# rough_trail; water -> puddle (YCOR "slippery_trail"); grass -> traversable_grass; tree ->
-# high_vegetation; bush -> low_vegetation; every object a vehicle must not drive into (pole, vehicle,
-# container, building, log, bicycle, person, fence, sign, rock, picnic_table, and bridge, whose
-# structure the planner should not treat as open trail) -> obstacle; void -> ignore.
-RUGD_TO_YCOR: dict[str, int | None] = {
-    "void": None,
-    "dirt": SMOOTH_TRAIL,
-    "sand": ROUGH_TRAIL,
-    "grass": GRASS,
-    "tree": HIGH_VEGETATION,
-    "pole": OBSTACLE,
-    "water": PUDDLE,
-    "sky": SKY,
-    "vehicle": OBSTACLE,
-    "container_generic_object": OBSTACLE,
-    "asphalt": SMOOTH_TRAIL,
-    "gravel": ROUGH_TRAIL,
-    "building": OBSTACLE,
-    "mulch": ROUGH_TRAIL,
-    "rock_bed": ROUGH_TRAIL,
-    "log": OBSTACLE,
-    "bicycle": OBSTACLE,
-    "person": OBSTACLE,
-    "fence": OBSTACLE,
-    "bush": LOW_VEGETATION,
-    "sign": OBSTACLE,
-    "rock": OBSTACLE,
-    "bridge": OBSTACLE,
-    "concrete": SMOOTH_TRAIL,
-    "picnic_table": OBSTACLE,
-}
+# RUGD class -> YCOR/simulator class id (None: ignore), read from the shipped class map
+# envs/class_maps/rugd.yaml, where the mapping choices are written down.
+RUGD_TO_YCOR: dict[str, int | None] = rugd_to_ycor()
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,44 +1,152 @@
-"""THE perception resolver: a ``--perception`` value (``oracle``, ``default`` or a checkpoint folder)
-to a segmenter, for every command, campaign stack, suite, wrapper and training run."""
+"""THE perception resolver: a ``--perception`` value to a segmenter, for every command, campaign
+stack, suite, wrapper and training run.
+
+Values (:func:`perception_kind`):
+
+* ``oracle``: the simulator's ground truth;
+* ``default``: the shipped model;
+* a checkpoint folder (this project's format);
+* a model file, ``FILE.onnx`` or TorchScript ``FILE.pt``/``FILE.ts``, with its ``perception.yaml``
+  (beside it, or ``perception_config``), see :mod:`.external`;
+* a Python entry point ``package.module:factory`` returning a Segmenter (with an optional
+  ``perception_config`` mapping its classes).
+"""
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from collections.abc import Callable
+from importlib.util import find_spec
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from offroad_sim.errors import InputError
+from offroad_sim.perception.runtime.external import (
+    MODEL_SUFFIXES,
+    EntryPointSegmenter,
+    FileSegmenter,
+    PerceptionError,
+    config_for,
+    load_perception_config,
+)
 from offroad_sim.perception.runtime.load import load_segmenter
 from offroad_sim.perception.runtime.segmenter import OracleSegmenter, Segmenter
 
+KINDS = ("oracle", "default", "checkpoint", "file", "entry_point")
+ALLOWED = "oracle, default, a checkpoint folder, FILE.onnx, FILE.pt (TorchScript) or package.module:factory"
 
-def check_perception(perception: str) -> str:
-    """``perception`` if it is ``oracle``, ``default`` or an existing folder.
+
+def perception_kind(perception: str) -> str:
+    """Which of :data:`KINDS` a ``--perception`` value is (without loading anything).
 
     Raises:
-        InputError: anything else.
+        InputError: none of them (a missing folder or file, an unknown file type).
     """
-    if perception not in ("oracle", "default") and not Path(perception).is_dir():
-        raise InputError(f"--perception: {perception!r} is not oracle, default or a checkpoint folder")
+    if perception in ("oracle", "default"):
+        return perception
+    path = Path(perception)
+    if path.is_dir():
+        return "checkpoint"
+    if path.suffix in MODEL_SUFFIXES:
+        if not path.is_file():
+            raise InputError(f"--perception: model file {perception!r} not found")
+        return "file"
+    module, sep, attr = perception.partition(":")
+    if sep and module and attr and all(p.isidentifier() for p in (*module.split("."), attr)):
+        return "entry_point"
+    raise InputError(f"--perception: {perception!r} is not {ALLOWED}")
+
+
+def check_perception(perception: str, config: str | None = None) -> str:
+    """``perception`` if it is a valid value (see :func:`perception_kind`) and ``config`` (a
+    ``--perception-config`` file) fits it; a model file's config is read and validated.
+
+    Raises:
+        InputError: a bad value, a config for a source that takes none, or a bad config (naming the
+            file and field).
+    """
+    kind = perception_kind(perception)
+    if config is not None and kind not in ("file", "entry_point"):
+        raise InputError(
+            f"--perception-config: only model files and entry points take a perception config, not {perception!r}"
+        )
+    if kind == "file":
+        config_for(perception, config)
+    elif config is not None:
+        load_perception_config(config)
     return perception
 
 
-def make_segmenter(perception: str, truth: Callable[[], np.ndarray]) -> Segmenter:
-    """The segmenter named by a ``--perception`` value: ``oracle`` (``truth()``, the current frame's
-    ground truth), ``default`` (the shipped model) or a checkpoint folder.
+def make_segmenter(perception: str, truth: Callable[[], np.ndarray], config: str | None = None) -> Segmenter:
+    """The segmenter named by a ``--perception`` value (``oracle`` reads ``truth()``, the current
+    frame's ground truth) and its ``--perception-config``.
 
     Raises:
-        InputError: anything else (CheckpointError, an InputError, for a broken folder).
+        InputError: a bad value, a checkpoint that does not load (CheckpointError), a model file,
+            config or entry point that does not (PerceptionError).
     """
-    if check_perception(perception) == "oracle":
+    kind = perception_kind(check_perception(perception, config))
+    if kind == "oracle":
         return OracleSegmenter(truth)
+    if kind == "file":
+        return FileSegmenter(perception, config_for(perception, config))
+    if kind == "entry_point":
+        return EntryPointSegmenter(perception, None if config is None else load_perception_config(config))
     return load_segmenter(perception)
 
 
-def resolve_segmenter(perception: str | Segmenter) -> Segmenter | None:
+def resolve_segmenter(perception: str | Segmenter, config: str | None = None) -> Segmenter | None:
     """For observations that carry the ground truth (a ``dict`` observation's ``labels``): None for
     ``oracle`` (the labels are read from the observation), else the segmenter (a given one as is)."""
     if not isinstance(perception, str):
         return perception
-    return None if perception == "oracle" else make_segmenter(perception, truth=lambda: None)
+    return None if perception == "oracle" else make_segmenter(perception, lambda: None, config)
+
+
+def perception_identity(perception: str, config: str | None = None) -> dict[str, Any] | None:
+    """What a stack key adds for a user's perception: the model file's (or entry point module's)
+    SHA-256 and the config's settings, so a model retrained or re-configured in place is another
+    stack. None for ``oracle``, ``default`` and checkpoint folders (keys as they were).
+
+    Raises:
+        InputError: a bad value or config.
+    """
+    kind = perception_kind(perception)
+    if kind not in ("file", "entry_point"):
+        return None
+    if kind == "file":
+        cfg = config_for(perception, config)
+        digest = file_digest(perception)
+    else:
+        cfg = None if config is None else load_perception_config(config)
+        digest = module_digest(perception)
+    return {"kind": kind, "sha256": digest, "config": None if cfg is None else cfg.settings()}
+
+
+def file_digest(path: str | Path) -> str:
+    """SHA-256 (16 hex digits) of a file, cached per version of it (path, mtime, size)."""
+    stat = Path(path).stat()
+    return _digest(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+def module_digest(entry_point: str) -> str | None:
+    """SHA-256 (16 hex digits) of the source file of an entry point's module, None if not found."""
+    module = entry_point.partition(":")[0]
+    try:
+        spec = find_spec(module)
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.origin or not Path(spec.origin).is_file():
+        return None
+    return file_digest(spec.origin)
+
+
+@functools.lru_cache(maxsize=64)
+def _digest(path: str, _mtime_ns: int, _size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+__all__ = ["PerceptionError", "check_perception", "make_segmenter", "perception_identity", "resolve_segmenter"]

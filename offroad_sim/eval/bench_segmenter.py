@@ -1,7 +1,9 @@
 """Segmentation runtimes side by side, measured in one process: the median ``predict`` time of
 torch and ONNX Runtime on a rendered frame (:func:`compare_latency`) and both runtimes' mIoU on a data
-split (:func:`compare_miou`). ``python -m offroad_sim.eval.bench_segmenter latency`` or
-``miou --data DATA`` prints them as JSON.
+split (:func:`compare_miou`), and a user's ONNX file against the shipped ONNX path on the same graph,
+with the cost of the class-map step (:func:`compare_user_file`).
+``python -m offroad_sim.eval.bench_segmenter latency``, ``miou --data DATA`` or ``user-file`` prints
+them as JSON.
 """
 
 from __future__ import annotations
@@ -128,6 +130,79 @@ def compare_latency(
     }
 
 
+def compare_user_file(checkpoint: str | Path = "default", *, rounds: int = 8, block: int = 20,
+                      quiet: bool = True) -> dict:  # fmt: skip
+    """The shipped ONNX path against the same graph loaded as a user's ``--perception FILE.onnx``
+    (uint8 NHWC in, ``probabilities`` out, through :class:`~offroad_sim.perception.runtime.external.FileSegmenter`),
+    taking turns in blocks in one process, both with torch's thread count; and the median cost of
+    mapping a 25-class (RUGD) output to YCOR at the frame's size: the label lookup alone, and the
+    whole step from probabilities (summing classes, arg-max, confidence). Returns
+    ``{"frame_px", "rounds", "block", "runtimes": {name: {"median_ms", "p10_ms", "p90_ms"}},
+    "ratio_file_vs_shipped", "labels_equal", "class_map": {"lookup_ms", "probabilities_ms"}}``.
+    """
+    import tempfile
+    import time
+
+    from offroad_sim.perception.data.class_maps import load_class_map
+    from offroad_sim.perception.runtime.external import FileSegmenter, _to_ycor, parse_perception_config
+
+    frame = rendered_frame()
+    shipped = load_segmenter(checkpoint, runtime="onnx")
+    torch_seg = load_segmenter(checkpoint, runtime="torch")
+    classes = {"ycor8": "ycor", "fcn6": "fcn6"}[shipped.class_set.name]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "model.onnx"
+        path.write_bytes(export_graph(torch_seg))
+        raw = {"input": {"size": list(shipped.session.input_size), "dtype": "uint8", "layout": "nhwc"},
+               "output": {"kind": "probabilities", "layout": "nhwc", "name": "probabilities"}, "classes": classes}  # fmt: skip
+        user = FileSegmenter(path, parse_perception_config(raw, "bench", "user_file"))
+        options = {"shipped_onnx": shipped, "user_file": user}
+        times: dict[str, list[float]] = {name: [] for name in options}
+        for _ in range(rounds):
+            for name, seg in options.items():
+                time.sleep(0.2)
+                if quiet:
+                    wait_for_quiet()
+                for _ in range(2):
+                    seg.predict(frame)
+                for _ in range(block):
+                    start = time.perf_counter()
+                    seg.predict(frame)
+                    times[name].append(1000.0 * (time.perf_counter() - start))
+        equal = float((user.predict(frame).labels == shipped.predict(frame).labels).mean())
+    rugd = load_class_map("rugd")
+    rng = np.random.default_rng(0)
+    ids = rng.integers(0, rugd.num_classes, frame.shape[:2]).astype(np.intp)
+    probs = rng.random((*frame.shape[:2], rugd.num_classes), dtype=np.float32)
+    probs /= probs.sum(axis=-1, keepdims=True)
+
+    def median_ms(fn, n: int = 200) -> float:
+        out = []
+        for _ in range(n):
+            start = time.perf_counter()
+            fn()
+            out.append(1000.0 * (time.perf_counter() - start))
+        return float(np.median(out))
+
+    table = {name: {"median_ms": float(np.median(t)), "p10_ms": float(np.percentile(t, 10)),
+                    "p90_ms": float(np.percentile(t, 90))} for name, t in times.items()}  # fmt: skip
+    return {
+        "checkpoint": str(torch_seg.path),
+        "frame_px": list(frame.shape[:2]),
+        "threads": torch.get_num_threads(),
+        "rounds": rounds,
+        "block": block,
+        "runtimes": table,
+        "ratio_file_vs_shipped": table["user_file"]["median_ms"] / table["shipped_onnx"]["median_ms"],
+        "labels_equal": equal,
+        "class_map": {
+            "classes": rugd.name,
+            "lookup_ms": median_ms(lambda: rugd.lut[ids]),
+            "probabilities_ms": median_ms(lambda: _to_ycor(probs, rugd, frame.shape[:2])),
+        },
+    }
+
+
 def compare_miou(checkpoint: str | Path, data_dir: str | Path, split: str = "test") -> dict:
     """mIoU of each runtime's ``predict`` over a data split, and how far the two runtimes' outputs differ.
 
@@ -162,7 +237,7 @@ def compare_miou(checkpoint: str | Path, data_dir: str | Path, split: str = "tes
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m offroad_sim.eval.bench_segmenter {latency,miou}`` (see ``--help``)."""
+    """``python -m offroad_sim.eval.bench_segmenter {latency,miou,user-file}`` (see ``--help``)."""
     import argparse
 
     parser = argparse.ArgumentParser(
@@ -181,8 +256,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default="default")
     p.add_argument("--data", required=True)
     p.add_argument("--split", default="test")
+    p = sub.add_parser(
+        "user-file", help="the shipped ONNX path against the same graph as a --perception FILE.onnx"
+    )
+    p.add_argument("--checkpoint", default="default")
+    p.add_argument("--rounds", type=int, default=8)
+    p.add_argument("--block", type=int, default=20)
+    p.add_argument(
+        "--no-quiet", action="store_true", help="do not wait for an idle machine before each block"
+    )
     args = parser.parse_args(argv)
-    if args.command == "miou":
+    if args.command == "user-file":
+        result = compare_user_file(
+            args.checkpoint, rounds=args.rounds, block=args.block, quiet=not args.no_quiet
+        )
+    elif args.command == "miou":
         result = compare_miou(args.checkpoint, args.data, args.split)
     else:
         result = compare_latency(

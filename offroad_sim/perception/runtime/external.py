@@ -131,8 +131,10 @@ class PerceptionConfig:
             x = x.transpose(2, 0, 1)
         return np.ascontiguousarray(x)[None]
 
-    def segmentation(self, out: np.ndarray, frame_hw: tuple[int, int]) -> Segmentation:
-        """The YCOR segmentation of a frame of ``frame_hw`` from the model's raw output (batch of one).
+    def segmentation(self, out: np.ndarray, frame_hw: tuple[int, int], check: bool = True) -> Segmentation:
+        """The YCOR segmentation of a frame of ``frame_hw`` from the model's raw output (batch of one);
+        ``check`` also checks the values (class ids in range, probabilities summing to 1), not only
+        the shape.
 
         Raises:
             PerceptionError: an output whose shape or values are not what the config says.
@@ -145,15 +147,17 @@ class PerceptionConfig:
                 raise PerceptionError(
                     f"{self.source}: output.kind: labels must be (1, h, w) class ids, got shape {out.shape}"
                 )
-            if not np.issubdtype(ids.dtype, np.integer) and (
-                not np.all(np.isfinite(ids)) or np.any(ids != np.round(ids))
+            if (
+                check
+                and not np.issubdtype(ids.dtype, np.integer)
+                and (not np.all(np.isfinite(ids)) or np.any(ids != np.round(ids)))
             ):
                 raise PerceptionError(f"{self.source}: output.kind: labels must be whole class ids, "
                                       f"got {out.dtype} values (logits or probabilities?)")  # fmt: skip
-            if ids.size and (ids.min() < 0 or ids.max() >= n):
+            if check and ids.size and (ids.min() < 0 or ids.max() >= n):
                 raise PerceptionError(f"{self.source}: output.kind: label id {int(ids.max())} outside the "
                                       f"{n} classes of 'classes'")  # fmt: skip
-            labels = self.classes.lut[ids.astype(np.intp)]
+            labels = self.classes.lut[np.clip(ids, 0, 255).astype(np.intp)]  # out of range: unknown
             return Segmentation(labels=_resize_nearest(labels, frame_hw))
         if out.ndim != 4 or out.shape[0] != 1:
             raise PerceptionError(
@@ -171,8 +175,8 @@ class PerceptionConfig:
             probs /= probs.sum(axis=-1, keepdims=True)
         else:
             probs = scores
-            total = probs.sum(axis=-1)
-            if probs.min() < -PROBABILITY_ATOL or np.abs(total - 1.0).max() > PROBABILITY_ATOL:
+            total = probs.sum(axis=-1) if check else None
+            if check and (probs.min() < -PROBABILITY_ATOL or np.abs(total - 1.0).max() > PROBABILITY_ATOL):
                 raise PerceptionError(
                     f"{self.source}: output.kind: probabilities must lie in [0, 1] and sum to 1 over the "
                     f"classes (sums {total.min():.3g}..{total.max():.3g}); are they logits?"
@@ -412,12 +416,16 @@ class FileSegmenter:
         self._run = self._onnx(threads) if self.runtime == "onnx" else self._torchscript(threads)
         probe_hw = config.size or (64, 64)
         probe = np.random.default_rng(0).integers(0, 256, (*probe_hw, 3), dtype=np.uint8)
-        self.predict(probe)
+        self._check_values = True
+        self.predict(probe)  # the values are checked on this frame; shapes on every one
+        self._check_values = False
 
     def _onnx(self, threads: int):
         import onnxruntime as ort
 
-        options = ort.SessionOptions()
+        options = ort.SessionOptions()  # as the shipped model's session (onnx_runtime.OnnxSession)
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         options.log_severity_level = 3
@@ -503,7 +511,7 @@ class FileSegmenter:
                 f"{self.path}: the model failed on the config's input {x.dtype} {x.shape} "
                 f"({self.config.source}: input): {type(exc).__name__}: {str(exc)[:300]}"
             ) from None
-        return self.config.segmentation(out, rgb.shape[:2])
+        return self.config.segmentation(out, rgb.shape[:2], check=self._check_values)
 
 
 class EntryPointSegmenter:

@@ -40,7 +40,8 @@ from offroad_sim.sensors.rig import MEASURED, Rig, RigError, load_rig
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 STACK_KEYS = {"name", "perception", "perception_config", "hazard_memory", "hazard_min_confidence",
-              "hazard_needs_rise", "camera_px", "policy", "shield", "rig", "latency_ms", "driver"}  # fmt: skip
+              "hazard_needs_rise", "rise_sigmas", "camera_px", "policy", "shield", "rig", "latency_ms",
+              "driver"}  # fmt: skip
 DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
 
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
@@ -71,6 +72,8 @@ class Stack:
             imported by name, so it works in spawned workers and on Ray.
         perception_config: a model file's or entry point's ``perception.yaml`` (None: the one
             beside the model file).
+        rise_sigmas: how many standard deviations of the rig's depth noise a rise must clear
+            (``TraversabilityConfig.rise_sigmas``; None: the default).
     """
 
     name: str
@@ -85,6 +88,7 @@ class Stack:
     latency_ms: float | str | None = None
     driver: str | None = None
     perception_config: str | None = None
+    rise_sigmas: float | None = None
 
     def sensor_rig(self) -> Rig:
         """The stack's rig, loaded (see :func:`offroad_sim.sensors.load_rig`).
@@ -109,6 +113,8 @@ class Stack:
             out["rig"] = rig.settings()
         if not self.hazard_needs_rise:  # so that stacks without it keep the keys they had
             del out["hazard_needs_rise"]
+        if self.rise_sigmas is None:
+            del out["rise_sigmas"]
         if self.policy is None and not self.shield:
             del out["policy"], out["shield"]
         else:  # the weights, not only the path: a policy retrained in place is another stack
@@ -124,8 +130,9 @@ class Stack:
         """The pilot's (or the shield's) traversability settings for this stack's rig (see
         :func:`pilot_config`)."""
         return pilot_config(
-            self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise, rig=self.sensor_rig()
-        )
+            self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise, rig=self.sensor_rig(),
+            rise_sigmas=self.rise_sigmas,
+        )  # fmt: skip
 
     def memory(self) -> HazardMemoryConfig | None:
         """The pilot's (or the shield's) hazard memory (see :func:`hazard_memory_config`)."""
@@ -194,17 +201,22 @@ def _policy_digest(policy: str | None) -> str | None:
 
 
 def pilot_config(
-    hazard_min_confidence: float | None = None, *, hazard_needs_rise: bool = False, rig: Rig | None = None
+    hazard_min_confidence: float | None = None,
+    *,
+    hazard_needs_rise: bool = False,
+    rig: Rig | None = None,
+    rise_sigmas: float | None = None,
 ) -> TraversabilityConfig:
     """The pilot's traversability settings, with the hazard confidence gate replaced if given and,
     with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
     (``TraversabilityConfig.hazard_needs_rise``). With a ``rig``, the pilot knows its sensor as its
     designers would: the stereo depth error (the rise test asks a rise above it at each range) and
     the latency (the corridor tested is longer by the distance driven before a command acts); the
-    ideal rig changes nothing.
+    ideal rig changes nothing. ``rise_sigmas`` replaces how many standard deviations of that
+    depth error a rise must clear.
 
     Raises:
-        InputError: a gate outside [0, 1].
+        InputError: a gate outside [0, 1], a negative ``rise_sigmas``.
     """
     config = DEFAULT_CONFIG
     if hazard_min_confidence is not None:
@@ -215,6 +227,10 @@ def pilot_config(
         config = dataclasses.replace(config, hazard_min_confidence=float(hazard_min_confidence))
     if hazard_needs_rise:
         config = dataclasses.replace(config, hazard_needs_rise=True)
+    if rise_sigmas is not None:
+        if isinstance(rise_sigmas, bool) or not isinstance(rise_sigmas, (int, float)) or rise_sigmas < 0:
+            raise InputError(f"--rise-sigmas: expected a number >= 0, got {rise_sigmas!r}")
+        config = dataclasses.replace(config, rise_sigmas=float(rise_sigmas))
     if rig is not None and rig.depth.model == "stereo":
         spec = rig.depth
         config = dataclasses.replace(
@@ -251,6 +267,7 @@ def pilot_settings(config: TraversabilityConfig, memory: HazardMemoryConfig | No
         "hazard_min_confidence": config.hazard_min_confidence,
         "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
         "hazard_needs_rise": config.hazard_needs_rise,
+        "rise_sigmas": config.rise_sigmas,
     }
 
 
@@ -359,6 +376,11 @@ def stack_from_dict(
         raise _fail(
             error, source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}"
         )
+    sigmas = raw.get("rise_sigmas")
+    if sigmas is not None and (
+        isinstance(sigmas, bool) or not isinstance(sigmas, (int, float)) or sigmas < 0
+    ):
+        raise _fail(error, source, f"{where}.rise_sigmas", f"expected a number >= 0, got {sigmas!r}")
     rig = raw.get("rig", "ideal")
     latency = raw.get("latency_ms")
     if (
@@ -377,7 +399,7 @@ def stack_from_dict(
             error, source, f"{where}.driver", "a user's driver drives instead of a policy: drop policy/shield"
         )
     stack = Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise,
-                  str(rig), latency, driver, perception_config)  # fmt: skip
+                  str(rig), latency, driver, perception_config, None if sigmas is None else float(sigmas))  # fmt: skip
     try:
         stack.sensor_rig()
     except RigError as err:

@@ -29,6 +29,7 @@ TINY = {
     "scenarios": ["trail_easy"],
     "seeds": "0:2",
     "max_steps": 12,
+    "rig": "ideal",  # the keys and rows asserted below are those of exact sensing
     "stacks": [
         {"name": "oracle", "perception": "oracle", "camera_px": 48},
         {"name": "no_memory", "perception": "oracle", "hazard_memory": 0, "camera_px": 48},
@@ -225,3 +226,17 @@ def test_ray_backend_gives_the_same_rows_as_the_local_pool(tmp_path):
     result = run_campaign_dir(spec, tmp_path / "ray", workers=2, backend="ray", progress=False)
     assert result["episodes"] == 2 and result["errors"] == 0
     assert _results(tmp_path / "ray") == _results(tmp_path / "local")
+
+
+def test_stacks_without_a_rig_take_the_campaigns_or_the_default_rig():
+    from offroad_sim.sensors.rig import DEFAULT_RIG
+
+    plain = {k: v for k, v in TINY.items() if k != "rig"}
+    assert campaign_from_dict(plain).stacks[0].rig == DEFAULT_RIG
+    assert campaign_from_dict(TINY).stacks[0].rig == "ideal"
+    mixed = {**TINY, "stacks": [{"name": "a", "rig": "d435"}, {"name": "b"}]}
+    assert [s.rig for s in campaign_from_dict(mixed).stacks] == ["d435", "ideal"]
+    with pytest.raises(CampaignError, match="rig"):
+        campaign_from_dict({**TINY, "rig": ""})
+    with pytest.raises(CampaignError, match=r"stacks\[0\].rig"):
+        campaign_from_dict({**TINY, "rig": "no_such_rig"})

@@ -107,12 +107,18 @@ def test_hazard_needs_rise_reaches_the_pilot(tmp_path):
     from offroad_sim.rollout import Stack, make_driver
 
     args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
-    for flag, on in (([], False), (["--hazard-needs-rise"], True)):
-        out = tmp_path / f"r{on}"
+    cases = (
+        (["--rig", "ideal"], False),  # off with exact depth
+        (["--rig", "ideal", "--hazard-needs-rise"], True),
+        ([], True),  # on under the default rig, which measures depth
+        (["--no-hazard-needs-rise"], False),
+    )
+    for i, (flag, on) in enumerate(cases):
+        out = tmp_path / f"r{i}"
         assert main([*args, "--out", str(out), *flag]) == 0
         assert json.loads((out / "score.json").read_text())["hazard_needs_rise"] is on
-    assert make_driver(Stack("s", hazard_needs_rise=True)).config.hazard_needs_rise
-    assert not make_driver(Stack("s")).config.hazard_needs_rise
+    assert make_driver(Stack("s", hazard_needs_rise=True, rig="ideal")).config.hazard_needs_rise
+    assert not make_driver(Stack("s", rig="ideal")).config.hazard_needs_rise
 
 
 def test_the_hazard_memory_reaches_the_pilot_and_is_checked(tmp_path, capsys):

@@ -233,7 +233,7 @@ def test_bad_rig_files_name_the_file_and_key(tmp_path, capsys):
 def test_a_rig_is_part_of_the_stack_and_its_score(tmp_path):
     from offroad_sim.rollout.stack import Stack, stack_from_dict
 
-    ideal = stack_from_dict({"name": "a", "perception": "oracle"})
+    ideal = stack_from_dict({"name": "a", "perception": "oracle"}, default_rig="ideal")
     assert ideal.key == stack_from_dict({"name": "a", "perception": "oracle", "rig": "ideal"}).key
     zed = stack_from_dict({"name": "a", "perception": "oracle", "rig": "zed2i"})
     late = stack_from_dict({"name": "a", "perception": "oracle", "rig": "zed2i", "latency_ms": 250})
@@ -245,7 +245,8 @@ def test_a_rig_is_part_of_the_stack_and_its_score(tmp_path):
     assert main(["drive", "--scenario", "trail_easy", "--max-steps", "5", "--no-video", "--rig", "zed2i",
                  "--latency-ms", "200", "--out", str(out)]) == 0  # fmt: skip
     assert json.loads((out / "score.json").read_text())["rig"] == "zed2i@200.0ms"
-    assert Stack("b").record()["rig"] == "ideal"
+    assert Stack("b", rig="ideal").record()["rig"] == "ideal"
+    assert Stack("b").record()["rig"] == "zed2i"  # the default rig
 
 
 def test_the_stereo_model_agrees_with_a_real_matcher_within_stated_bounds(tmp_path):
@@ -322,3 +323,23 @@ def test_the_sensing_study_writes_each_condition_with_intervals(tmp_path, capsys
     assert gaps["ideal_300ms"] < gaps["ideal_0ms"]  # the same stop, 0.3 s later: nearer the rock
     for name in ("sensing.json", "sensing.md", "sensing.png"):
         assert (tmp_path / "study" / name).stat().st_size > 200
+
+
+def test_stacks_are_judged_under_the_default_rig_with_the_rise_gate_and_ideal_keeps_its_keys():
+    from offroad_sim.rollout.stack import Stack, stack_from_dict
+    from offroad_sim.sensors import DEFAULT_RIG
+
+    default = Stack("d", perception="default")
+    assert default.rig == DEFAULT_RIG == "zed2i"
+    assert default.needs_rise() and default.traversability().hazard_needs_rise
+    assert default.traversability().depth_sigma_per_m2 > 0 and default.traversability().latency_s == 0.15
+    # The behaviour, not how it was asked for: the explicit stack is the same stack.
+    explicit = Stack("e", perception="default", rig="zed2i", hazard_needs_rise=True)
+    assert default.key == explicit.key
+    plain = Stack("p", perception="default", rig="zed2i", hazard_needs_rise=False)
+    assert not plain.needs_rise() and plain.key == "60ec1550334527f9"  # the key of the zed2i baseline
+    ideal = Stack("i", perception="default", rig="ideal")
+    assert not ideal.needs_rise() and "rig" not in ideal.settings()
+    assert ideal.key == "88bed3ba2db0a647"  # the key the default stack had before rigs existed
+    assert stack_from_dict({"name": "x", "perception": "default"}).key == default.key
+    assert stack_from_dict({"name": "x", "perception": "default"}, default_rig="ideal").key == ideal.key

@@ -353,3 +353,19 @@ def test_make_segmenter_gives_each_kind(user_segmenters):
     seg = make_segmenter(u["entry"], lambda: None, u["config"])
     labels = seg.predict(np.zeros((16, 16, 3), np.uint8)).labels
     assert (labels == CLASS_NAMES.index("smooth_trail")).all()  # RUGD dirt, through the rugd map
+
+
+def test_without_confidence_the_gate_lets_every_hazard_pixel_count_and_the_observation_is_full():
+    from offroad_sim.envs.segmentation_obs import ObservationSpec, PolicyObservation
+    from offroad_sim.perception.runtime.segmenter import Segmentation
+    from offroad_sim.traversability import TraversabilityConfig, near_field_hazard
+    from tests.test_traversability import CAMERA, scene_with_box
+
+    labels, depth, _ = scene_with_box((4.5, 5.5), (-0.3, 0.3))
+    strict = TraversabilityConfig(hazard_min_confidence=1.0)
+    assert near_field_hazard(labels, CAMERA, depth=depth, confidence=None, config=strict).detected
+    low = np.full(labels.shape, 0.5, np.float32)
+    assert not near_field_hazard(labels, CAMERA, depth=depth, confidence=low, config=strict).detected
+    builder = PolicyObservation(ObservationSpec(size_px=16, frames=1, confidence=True), labels.shape)
+    obs = builder.reset(Segmentation(labels=labels), np.zeros(8, np.float32))
+    assert (obs["confidence"] == 255).all()

@@ -5,6 +5,7 @@
 campaign: default_stack
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "1400:1440"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

@@ -6,6 +6,7 @@
 campaign: default_stack_1500
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "1500:1580"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

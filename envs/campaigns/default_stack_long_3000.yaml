@@ -2,6 +2,7 @@
 campaign: default_stack_long_3000
 scenarios: [trail_long]
 seeds: "3000:3006"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

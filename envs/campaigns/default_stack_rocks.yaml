@@ -5,6 +5,7 @@ campaign: default_stack_rocks
 scenarios: [rock_on_trail]
 seeds: "1400:1490"
 max_steps: 300
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

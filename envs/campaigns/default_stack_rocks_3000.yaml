@@ -7,5 +7,6 @@ campaign: default_stack_rocks_3000
 scenarios: [rock_on_trail]
 seeds: "3000:3480"
 max_steps: 300
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}

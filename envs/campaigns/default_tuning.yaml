@@ -8,6 +8,7 @@ campaign: default_tuning
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "1000:1020"
 max_steps: 400
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default, hazard_min_confidence: 0.9, hazard_memory: 3}
   - {name: gate_0.8, perception: default, hazard_min_confidence: 0.8}

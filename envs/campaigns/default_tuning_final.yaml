@@ -4,6 +4,7 @@ campaign: default_tuning_final
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "1000:1020"
 max_steps: 400
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: gate_0.95, perception: default, hazard_min_confidence: 0.95}
   - {name: gate_0.9, perception: default, hazard_min_confidence: 0.9}

@@ -6,6 +6,7 @@
 campaign: every_scenario
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "600:630"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: oracle, perception: oracle}

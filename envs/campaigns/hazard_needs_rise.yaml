@@ -8,6 +8,7 @@ campaign: hazard_needs_rise
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "5000:5060"
 max_steps: 300
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: default_rise, perception: default, hazard_needs_rise: true}

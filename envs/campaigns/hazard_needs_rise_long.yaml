@@ -4,6 +4,7 @@
 campaign: hazard_needs_rise_long
 scenarios: [trail_long]
 seeds: "5000:5006"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: default, perception: default}
   - {name: default_rise, perception: default, hazard_needs_rise: true}

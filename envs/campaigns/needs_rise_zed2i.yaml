@@ -7,5 +7,5 @@ campaign: needs_rise_zed2i
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "12000:12060"
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
   - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}

@@ -5,5 +5,5 @@ campaign: needs_rise_zed2i_long
 scenarios: [trail_long]
 seeds: "12000:12004"
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
   - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}

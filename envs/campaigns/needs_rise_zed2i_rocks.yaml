@@ -7,5 +7,5 @@ scenarios: [rock_on_trail]
 seeds: "12000:12300"
 max_steps: 300
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
   - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}

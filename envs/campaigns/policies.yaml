@@ -8,6 +8,7 @@
 campaign: policies
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "900:910"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: pilot_default, perception: default}
   - {name: policy_bc, policy: policies/policy_default_bc, perception: default}

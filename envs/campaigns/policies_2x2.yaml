@@ -7,6 +7,7 @@
 campaign: policies_2x2
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "900:910"
+rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: pilot_oracle, perception: oracle}
   - {name: policy_pred_on_oracle, policy: default, perception: oracle}

@@ -7,4 +7,4 @@ campaign: rig_zed2i
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "9000:9028"
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}

@@ -4,4 +4,4 @@ campaign: rig_zed2i_long
 scenarios: [trail_long]
 seeds: "9000:9002"
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}

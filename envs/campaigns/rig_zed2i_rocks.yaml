@@ -6,4 +6,4 @@ scenarios: [rock_on_trail]
 seeds: "9000:9200"
 max_steps: 300
 stacks:
-  - {name: default_zed2i, perception: default, rig: zed2i}
+  - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}

@@ -21,6 +21,7 @@ from offroad_sim.cli.perception import (
 from offroad_sim.cli.studies import _cmd_study
 from offroad_sim.cli.tools import _cmd_bench, _cmd_render
 from offroad_sim.errors import InputError
+from offroad_sim.sensors.rig import DEFAULT_RIG
 from offroad_sim.world.scenario import SHADOW_MODES
 
 
@@ -81,10 +82,10 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--rig",
-        default="ideal",
+        default=DEFAULT_RIG,
         metavar="NAME|FILE",
         help="sensor rig: ideal (exact depth, no latency), d435, zed2i, multisense_s21 or a rig YAML "
-        "(depth model, camera effects, latency, actuator lag; default: ideal)",
+        f"(depth model, camera effects, latency, actuator lag; default: {DEFAULT_RIG})",
     )
     p.add_argument(
         "--latency-ms",
@@ -94,10 +95,19 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         help="override the rig's perception-to-actuation latency [ms], or 'measured' (the driver's compute time)",
     )
     p.add_argument(
+        "--rise-sigmas",
+        type=float,
+        default=None,
+        metavar="N",
+        help="pilot: a rise must clear N standard deviations of the rig's depth noise (default 3)",
+    )
+    p.add_argument(
         "--hazard-needs-rise",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=None,
         help="pilot: a predicted hazard brakes only where depth shows it rising from the ground, so flat "
-        "look-alikes (shadows, mud, puddles taken for obstacles) never do (default: off)",
+        "look-alikes (shadows, mud, puddles taken for obstacles) never do (default: on under a rig that "
+        "measures depth, off with --rig ideal)",
     )
 
 
@@ -168,7 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("dataset", help="record a segmentation dataset (YCOR or RUGD layout) with the oracle pilot")
+    p = sub.add_parser(
+        "dataset", help="record a segmentation dataset (YCOR or RUGD layout) with the oracle pilot"
+    )
     p.add_argument(
         "--scenario", default="trail_easy,trail_rough,shadow_trail,rock_on_trail", help="comma-separated"
     )
@@ -294,7 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=_positive_int, default=None, help="closed-loop: cap on each episode")
     p.add_argument("--bootstrap", type=_positive_int, default=2000, help="closed-loop: bootstrap replicates")
     _add_perception_arguments(p, "default", "sensing: the stack's perception")
-    p.add_argument("--hazard-needs-rise", action="store_true", help="sensing: the stack's pilot option")
+    p.add_argument(
+        "--hazard-needs-rise",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="sensing: the stack's pilot option (default: on under rigs that measure depth)",
+    )
     p.add_argument(
         "--rigs", default="ideal,zed2i", help="sensing: depth models, as rigs (ideal: exact depth)"
     )

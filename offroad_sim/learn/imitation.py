@@ -34,7 +34,7 @@ from offroad_sim.learn.policy import LoadedPolicy, load_policy
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 GAMMA = 0.99  # discount of the value targets (PPO's default)
-EXPERT = Stack("expert", perception="oracle")  # the pilot on ground-truth labels
+EXPERT = Stack("expert", perception="oracle", rig="ideal")  # the pilot on ground-truth labels, exact sensing
 
 
 @dataclass

@@ -179,6 +179,7 @@ def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
         perception=cfg.perception,
         camera_px=cfg.camera_px,
         perception_config=cfg.perception_config,
+        rig="ideal",  # as the training envs sense
     )  # what scores record
     scores = []
     jobs = [(s, seed) for s in cfg.scenarios for seed in range(*cfg.eval_seeds)]

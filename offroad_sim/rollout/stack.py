@@ -36,7 +36,7 @@ from offroad_sim.perception.runtime.resolve import (
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.driver import Driver
 from offroad_sim.rollout.pilot import PilotDriver
-from offroad_sim.sensors.rig import MEASURED, Rig, RigError, load_rig
+from offroad_sim.sensors.rig import DEFAULT_RIG, MEASURED, Rig, RigError, load_rig
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 STACK_KEYS = {"name", "perception", "perception_config", "hazard_memory", "hazard_min_confidence",
@@ -63,8 +63,10 @@ class Stack:
         policy: a policy folder or ``default`` drives instead of the pilot (None: the pilot).
         shield: the braking shield guards the policy.
         hazard_needs_rise: predicted hazards brake only where depth shows them rising
-            (``TraversabilityConfig.hazard_needs_rise``).
-        rig: the sensor rig, a shipped preset name or a rig file (:mod:`offroad_sim.sensors`).
+            (``TraversabilityConfig.hazard_needs_rise``); None: on under a rig that measures depth
+            (stereo, SGBM), off with exact depth (see :meth:`needs_rise`).
+        rig: the sensor rig, a shipped preset name or a rig file (:mod:`offroad_sim.sensors`;
+            default :data:`~offroad_sim.sensors.rig.DEFAULT_RIG`, ``ideal`` for exact sensing).
         latency_ms: overrides the rig's latency [ms] (or ``"measured"``; None: the rig's own).
         driver: a user's own driver, ``package.module:factory``: ``factory(stack)`` returns an
             object with ``name``, ``reset(env)`` and ``act(env, obs, info)`` (the
@@ -83,8 +85,8 @@ class Stack:
     camera_px: int = 128
     policy: str | None = None
     shield: bool = False
-    hazard_needs_rise: bool = False
-    rig: str = "ideal"
+    hazard_needs_rise: bool | None = None
+    rig: str = DEFAULT_RIG
     latency_ms: float | str | None = None
     driver: str | None = None
     perception_config: str | None = None
@@ -97,6 +99,14 @@ class Stack:
             RigError: an unknown preset or a bad rig file (naming the file and key).
         """
         return load_rig(self.rig, latency_ms=self.latency_ms)
+
+    def needs_rise(self) -> bool:
+        """Whether predicted hazards need a rise: ``hazard_needs_rise`` where it is set, else on
+        under a rig that measures depth (its noise makes the segmenter's flat look-alikes, taken for
+        obstacles, brake; the depth test has the last word) and off with exact depth."""
+        if self.hazard_needs_rise is not None:
+            return self.hazard_needs_rise
+        return self.sensor_rig().depth.model != "exact"
 
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
@@ -111,7 +121,9 @@ class Stack:
         rig = self.sensor_rig()
         if not rig.is_ideal:  # the rig's values, not its name: a rig file edited in place is another stack
             out["rig"] = rig.settings()
-        if not self.hazard_needs_rise:  # so that stacks without it keep the keys they had
+        if self.needs_rise():  # the behaviour, not how it was asked for
+            out["hazard_needs_rise"] = True
+        else:  # so that stacks without it keep the keys they had
             del out["hazard_needs_rise"]
         if self.rise_sigmas is None:
             del out["rise_sigmas"]
@@ -130,7 +142,7 @@ class Stack:
         """The pilot's (or the shield's) traversability settings for this stack's rig (see
         :func:`pilot_config`)."""
         return pilot_config(
-            self.hazard_min_confidence, hazard_needs_rise=self.hazard_needs_rise, rig=self.sensor_rig(),
+            self.hazard_min_confidence, hazard_needs_rise=self.needs_rise(), rig=self.sensor_rig(),
             rise_sigmas=self.rise_sigmas,
         )  # fmt: skip
 
@@ -321,10 +333,16 @@ def _fail(error: type[InputError], source: str, key: str, message: str) -> Input
 
 
 def stack_from_dict(
-    raw: Any, source: str = "stack", *, where: str = "stack", error: type[InputError] = InputError
+    raw: Any,
+    source: str = "stack",
+    *,
+    where: str = "stack",
+    error: type[InputError] = InputError,
+    default_rig: str = DEFAULT_RIG,
 ) -> Stack:
     """Validates one stack mapping (the keys of :data:`STACK_KEYS`); errors name ``source`` (the
-    file) and ``where`` (e.g. ``stacks[2]``) with the key, and are of class ``error``."""
+    file) and ``where`` (e.g. ``stacks[2]``) with the key, and are of class ``error``. A stack
+    without ``rig`` gets ``default_rig``."""
     if not isinstance(raw, dict):
         raise _fail(error, source, where, f"expected a mapping with keys {sorted(STACK_KEYS)}, got {raw!r}")
     unknown = set(raw) - STACK_KEYS
@@ -371,8 +389,8 @@ def stack_from_dict(
         raise _fail(error, source, f"{where}.shield", f"expected true or false, got {shield!r}")
     if shield and policy is None:
         raise _fail(error, source, f"{where}.shield", "the braking shield guards a policy: give policy too")
-    needs_rise = raw.get("hazard_needs_rise", False)
-    if not isinstance(needs_rise, bool):
+    needs_rise = raw.get("hazard_needs_rise")
+    if needs_rise is not None and not isinstance(needs_rise, bool):
         raise _fail(
             error, source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}"
         )
@@ -381,7 +399,7 @@ def stack_from_dict(
         isinstance(sigmas, bool) or not isinstance(sigmas, (int, float)) or sigmas < 0
     ):
         raise _fail(error, source, f"{where}.rise_sigmas", f"expected a number >= 0, got {sigmas!r}")
-    rig = raw.get("rig", "ideal")
+    rig = raw.get("rig", default_rig)
     latency = raw.get("latency_ms")
     if (
         latency is not None

@@ -4,8 +4,18 @@ applied frame by frame by a :class:`~.sensor.Sensor`. Between ``sim/`` and every
 frames; pure functions of (exact frame, rig, random stream) plus the small state a delay line and an
 auto-exposure need."""
 
-from offroad_sim.sensors.rig import IDEAL, Rig, RigError, list_rigs, load_rig
+from offroad_sim.sensors.rig import DEFAULT_RIG, IDEAL, Rig, RigError, list_rigs, load_rig
 from offroad_sim.sensors.sensor import SensedFrame, Sensor
 from offroad_sim.sensors.timing import CommandPipe
 
-__all__ = ["IDEAL", "CommandPipe", "Rig", "RigError", "SensedFrame", "Sensor", "list_rigs", "load_rig"]
+__all__ = [
+    "DEFAULT_RIG",
+    "IDEAL",
+    "CommandPipe",
+    "Rig",
+    "RigError",
+    "SensedFrame",
+    "Sensor",
+    "list_rigs",
+    "load_rig",
+]

@@ -33,6 +33,9 @@ from offroad_sim.resources import data_dir
 
 DEPTH_MODELS = ("exact", "stereo", "sgbm")
 MEASURED = "measured"  # latency_ms: the driver's own compute time, mapped into simulated time
+# The rig stacks are judged under unless told otherwise (drive, evaluate, regress, campaigns, suites):
+# a passive stereo camera with 150 ms from frame to actuation, what an off-road robot flies.
+DEFAULT_RIG = "zed2i"
 TOP_KEYS = {"rig", "base", "description", "depth", "effects", "latency_ms", "actuator_lag_s"}
 LAG_KEYS = {"steer", "throttle_brake"}
 

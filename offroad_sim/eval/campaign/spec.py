@@ -5,6 +5,7 @@ campaign: shadows_vs_gate
 scenarios: [trail_easy, shadow_trail]
 seeds: "0:50"            # world seeds A (inclusive) to B (exclusive)
 max_steps: null          # optional cap on each episode's control steps
+rig: zed2i               # optional: the rig of stacks that name none (default: DEFAULT_RIG)
 stacks:
   - {name: default, perception: default}
   - {name: no_memory, perception: default, hazard_memory: 0}
@@ -25,8 +26,9 @@ from typing import Any
 from offroad_sim.errors import InputError
 from offroad_sim.io import read_yaml
 from offroad_sim.rollout.stack import Stack, stack_from_dict
+from offroad_sim.sensors.rig import DEFAULT_RIG
 
-TOP_KEYS = {"campaign", "scenarios", "seeds", "stacks", "max_steps"}
+TOP_KEYS = {"campaign", "scenarios", "seeds", "stacks", "max_steps", "rig"}
 
 
 class CampaignError(InputError):
@@ -68,8 +70,8 @@ def _seeds(value: Any, source: str) -> tuple[int, ...]:
     return tuple(range(a, b))
 
 
-def _stack(raw: Any, i: int, source: str) -> Stack:
-    return stack_from_dict(raw, source, where=f"stacks[{i}]", error=CampaignError)
+def _stack(raw: Any, i: int, source: str, rig: str) -> Stack:
+    return stack_from_dict(raw, source, where=f"stacks[{i}]", error=CampaignError, default_rig=rig)
 
 
 def campaign_from_dict(values: Any, source: str = "<dict>") -> CampaignSpec:
@@ -102,7 +104,10 @@ def campaign_from_dict(values: Any, source: str = "<dict>") -> CampaignSpec:
     stacks = values["stacks"]
     if not isinstance(stacks, list) or not stacks:
         raise _fail(source, "stacks", "expected a non-empty list of stacks")
-    parsed = tuple(_stack(raw, i, source) for i, raw in enumerate(stacks))
+    rig = values.get("rig", DEFAULT_RIG)
+    if not isinstance(rig, str) or not rig:
+        raise _fail(source, "rig", f"expected a rig name or file for stacks that name none, got {rig!r}")
+    parsed = tuple(_stack(raw, i, source, rig) for i, raw in enumerate(stacks))
     names = [s.name for s in parsed]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)

@@ -278,7 +278,8 @@ def study_closed_loop(
 
     offline = {name: offline_metrics(json.loads((out / "offline" / slug[name] / "metrics.json").read_text()))
                for name, _ in checkpoints}  # fmt: skip
-    stacks = tuple(Stack(slug[name], perception=path) for name, path in checkpoints)
+    # Exact sensing: the segmenter is the only thing that varies between the stacks compared.
+    stacks = tuple(Stack(slug[name], perception=path, rig="ideal") for name, path in checkpoints)
     spec = CampaignSpec("closed_loop_study", tuple(scenarios), tuple(range(a, b)), stacks, max_steps, "study")
     run_campaign_dir(spec, out / "campaign", workers=workers, resume=True, progress=progress)
     episodes_table, _ = read_run(out / "campaign")

@@ -12,9 +12,12 @@ nothing.
 
 from __future__ import annotations
 
+import argparse
 from typing import Any
 
 import pytest
+
+from offroad_sim.sensors.rig import DEFAULT_RIG
 
 _RESULTS = pytest.StashKey[dict]()
 
@@ -32,10 +35,11 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
     group.addoption("--offroad-hazard-memory", type=int, default=None, help="pilot hazard memory [frames]")
     group.addoption("--offroad-hazard-min-confidence", type=float, default=None, help="pilot confidence gate")
-    group.addoption("--offroad-hazard-needs-rise", action="store_true",
-                    help="pilot: predicted hazards brake only where depth shows them rising")  # fmt: skip
-    group.addoption("--offroad-rig", default="ideal", help="sensor rig: a preset (ideal, d435, zed2i, "
-                    "multisense_s21) or a rig file")  # fmt: skip
+    group.addoption("--offroad-hazard-needs-rise", action=argparse.BooleanOptionalAction, default=None,
+                    help="pilot: predicted hazards brake only where depth shows them rising (default: "
+                    "on under rigs that measure depth)")  # fmt: skip
+    group.addoption("--offroad-rig", default=DEFAULT_RIG, help="sensor rig: a preset (ideal, d435, zed2i, "
+                    f"multisense_s21) or a rig file (default: {DEFAULT_RIG})")  # fmt: skip
     group.addoption("--offroad-baseline", default=None, help="an earlier results.json: only regressions fail")
     group.addoption("--offroad-workers", type=int, default=1, help="worker processes for the cases")
     group.addoption("--offroad-quick", action="store_true", help="only the suite's quick cases")

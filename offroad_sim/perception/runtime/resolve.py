@@ -149,4 +149,10 @@ def _digest(path: str, _mtime_ns: int, _size: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
-__all__ = ["PerceptionError", "check_perception", "make_segmenter", "perception_identity", "resolve_segmenter"]
+__all__ = [
+    "PerceptionError",
+    "check_perception",
+    "make_segmenter",
+    "perception_identity",
+    "resolve_segmenter",
+]

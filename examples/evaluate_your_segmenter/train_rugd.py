@@ -25,7 +25,10 @@ MEAN, STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)  # ImageNet statistics,
 
 def rugd_colormap(root: Path) -> np.ndarray:
     """(25, 3) RGB colour of each RUGD id, from RUGD_annotation-colormap.txt."""
-    rows = [line.split() for line in (root / "RUGD_annotations" / "RUGD_annotation-colormap.txt").read_text().splitlines()]
+    rows = [
+        line.split()
+        for line in (root / "RUGD_annotations" / "RUGD_annotation-colormap.txt").read_text().splitlines()
+    ]
     return np.array([[int(v) for v in r[2:5]] for r in sorted(rows, key=lambda r: int(r[0]))], np.uint8)
 
 
@@ -60,7 +63,9 @@ class SmallNet(nn.Module):
         )  # fmt: skip
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return nn.functional.interpolate(self.body(x), size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return nn.functional.interpolate(
+            self.body(x), size=x.shape[-2:], mode="bilinear", align_corners=False
+        )
 
 
 def normalise(frames: np.ndarray) -> torch.Tensor:

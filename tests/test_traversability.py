@@ -463,7 +463,63 @@ def test_the_stack_gives_the_pilot_its_rigs_depth_error_and_latency():
     from offroad_sim.rollout.stack import Stack
     from offroad_sim.traversability import DEFAULT_CONFIG
 
-    assert Stack("a").traversability() == DEFAULT_CONFIG
+    assert Stack("a", rig="ideal").traversability() == DEFAULT_CONFIG
     zed = Stack("a", rig="zed2i").traversability()
     assert zed.latency_s == pytest.approx(0.15) and zed.depth_sigma_per_m2 > 0
     assert Stack("a", rig="zed2i", latency_ms=0.0).traversability().latency_s == 0.0
+
+
+def test_under_latency_the_corridor_is_the_one_of_the_pose_the_command_acts_at():
+    from offroad_sim.traversability.hazard import acting_pose, in_corridor
+
+    assert acting_pose(6.0, 0.0, 0.15) == (pytest.approx(0.9), 0.0, 0.0)
+    x, y, yaw = acting_pose(6.0, 0.5, 0.2)  # a left bend: 1.2 m along an arc of radius 12 m
+    assert (
+        yaw == pytest.approx(0.1)
+        and x == pytest.approx(12 * math.sin(0.1))
+        and y == pytest.approx(12 * (1 - math.cos(0.1)))
+    )
+    config = TraversabilityConfig(latency_s=0.2)
+    length = CORRIDOR.length_m(6.0)
+    front, end = CORRIDOR.front_offset_m, CORRIDOR.front_offset_m + length - config.hazard_margin_m
+    # Straight: the corridor runs on by the distance driven before the command acts, and reaches
+    # back to the current bumper; distances count from the bumper at the acting pose.
+    pts_x = np.array([front - 0.1, front + 0.05, end + 1.1, end + 1.3])
+    inside, ahead = in_corridor(pts_x, np.zeros(4), length, config, 6.0, 0.0)
+    assert inside.tolist() == [False, True, True, False]
+    assert ahead[1] == pytest.approx(front + 0.05 - 1.2)
+    # On a left bend it follows the bend: the point the corridor reaches at the acting pose lies
+    # left of the straight corridor of the current heading, and a point straight ahead of the
+    # current heading, where that corridor ran off the bend, is out.
+    dx, dy, yaw = acting_pose(6.0, 0.5, 0.2)
+    far = end - 0.2  # straight ahead of the acting pose
+    ahead_of_acting = (dx + far * math.cos(yaw), dy + far * math.sin(yaw))
+    half = CORRIDOR.half_width_m - config.hazard_side_margin_m
+    assert ahead_of_acting[1] > half  # the straight corridor would miss it
+    xs, ys = np.array([ahead_of_acting[0], end + 1.0]), np.array([ahead_of_acting[1], -0.6])
+    inside, _ = in_corridor(xs, ys, length, config, 6.0, 0.5)
+    assert inside.tolist() == [True, False]
+    # No latency: the corridor of before, to the bit.
+    plain = TraversabilityConfig()
+    xs = np.linspace(0, 15, 301, dtype=np.float32)
+    inside, same = in_corridor(xs, np.zeros_like(xs), length, plain)
+    assert (
+        same is xs
+        and inside.tolist() == ((xs >= front) & (xs <= front + length - plain.hazard_margin_m)).tolist()
+    )
+
+
+def test_the_slope_test_allows_for_the_run_noise_of_far_pairs():
+    # Two points of flat ground 14 m out whose depths noise pulled together: a 0.12 m rise over a
+    # 0.05 m run looks like a face unless the run's noise is allowed for.
+    labels = np.full((8, 1), SMOOTH_TRAIL, np.uint8)
+    points = np.zeros((8, 1, 3), np.float32)
+    points[:, 0, 0] = 14.0 + 0.05 * np.arange(8)[::-1]
+    points[:, 0, 2] = 0.12 * np.arange(8)[::-1] / 7
+    points[0, 0, 2] = 0.12
+    points[1:, 0, 2] = 0.0
+    valid = np.ones((8, 1), bool)
+    config = TraversabilityConfig(obstacle_max_rows=1)
+    assert raised_pixels(labels, points, valid, config)[0, 0]
+    slack = np.full((8, 1), 0.5, np.float32)
+    assert not raised_pixels(labels, points, valid, config, run_slack_m=slack).any()

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offroad_sim.traversability import NearFieldHazard, TraversabilityConfig
-from offroad_sim.traversability.hazard import GroundGrid, clustered_cells
+from offroad_sim.traversability.hazard import GroundGrid, clustered_cells, in_corridor
 
 
 @dataclass(frozen=True)
@@ -208,7 +208,7 @@ class HazardMemory:
         self._advance(float(speed_mps), float(yaw_rate_rps))
         self.clock_s += self.dt_s
         if self._used_at_m is not None and self.odometer_m - self._used_at_m < cfg.min_travel_m:
-            return self._corridor_hazard(hazard, config, speed_mps)
+            return self._corridor_hazard(hazard, config, speed_mps, yaw_rate_rps=yaw_rate_rps)
         self._used_at_m = self.odometer_m
         grid = hazard.grid
         blocked = clustered_cells(grid.non_traversable, config)  # the whole grid, not only the corridor
@@ -237,7 +237,7 @@ class HazardMemory:
         self._evidence = np.minimum(evidence[keep], cfg.max_evidence)
         self._hit = is_hit[keep]
         self._confirmed = confirmed[keep] | (self._hit & (self._evidence >= cfg.confirm_frames))
-        return self._corridor_hazard(hazard, config, speed_mps, hits_now=hit)
+        return self._corridor_hazard(hazard, config, speed_mps, hits_now=hit, yaw_rate_rps=yaw_rate_rps)
 
     def _corridor_hazard(
         self,
@@ -245,13 +245,14 @@ class HazardMemory:
         config: TraversabilityConfig,
         speed_mps: float,
         hits_now: np.ndarray | None = None,
+        yaw_rate_rps: float = 0.0,
     ) -> NearFieldHazard:
         """The nearest confirmed cell inside this frame's corridor, less the released cells within
         ``rebrake_hold_s`` of their release (unless within the braking distance). The braking cells
         that did not brake at the last frame, and those that hold one of this frame's hazard
         clusters (codes ``hits_now``), get ``max_evidence``: only that many free views release
         them."""
-        result = self._corridor_test(hazard, config, speed_mps, hits_now)
+        result = self._corridor_test(hazard, config, speed_mps, hits_now, yaw_rate_rps)
         braking = self._braking_codes
         if not result.detected and len(braking):  # released this frame
             patch = _connected(braking, self._codes[self._hit], self._release_square)
@@ -268,18 +269,22 @@ class HazardMemory:
         return self.clock_s - self._released_at_s <= self.config.rebrake_hold_s + 1e-9
 
     def _corridor_test(
-        self, hazard: NearFieldHazard, config: TraversabilityConfig, speed_mps: float, hits_now
-    ) -> NearFieldHazard:
+        self, hazard: NearFieldHazard, config: TraversabilityConfig, speed_mps: float, hits_now,
+        yaw_rate_rps: float = 0.0,
+    ) -> NearFieldHazard:  # fmt: skip
         cfg = self.config
         self.held = False
         x, y = self._cells_in_vehicle_frame(self._codes[self._confirmed])
         corridor = config.corridor
         front = corridor.front_offset_m
-        far_end = front + max(hazard.corridor_length_m - config.hazard_margin_m, 0.0)
-        inside = (
-            (np.abs(y) <= corridor.half_width_m - config.hazard_side_margin_m)
-            & (x >= front - cfg.cell_m)
-            & (x <= far_end)
+        inside, x = in_corridor(
+            x,
+            y,
+            hazard.corridor_length_m,
+            config,
+            float(speed_mps),
+            float(yaw_rate_rps),
+            near_slack_m=cfg.cell_m,
         )
         if not np.any(inside):
             return _replace(hazard, math.inf)

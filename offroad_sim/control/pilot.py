@@ -104,6 +104,7 @@ class Pilot:
             depth=depth,
             confidence=seg.confidence,
             config=self.config,
+            yaw_rate_rps=0.0 if yaw_rate_rps is None else yaw_rate_rps,
         )
         frame_hazard = est.hazard
         if self.memory is not None:

@@ -59,6 +59,10 @@ class TraversabilityConfig:
             each range: ``max(obstacle_min_rise_m, rise_sigmas * sigma_rise)``, where ``sigma_rise`` is
             the height error of two points at the pixel's depth. 0: exact depth.
         rise_sigmas: how many standard deviations of that noise a rise must clear.
+        run_sigmas: with depth noise, the slope test adds this many standard deviations of the
+            pair's horizontal run noise (``sqrt(2) * depth_sigma_per_m2 * Z^2`` along the ray) to the
+            run: noise that pulls two far points of flat ground together must not make a face of
+            them. 0: the run as measured.
         latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
             is longer by the distance driven meanwhile (``speed * latency_s``), so a brake acts
             where it would have acted without the latency.
@@ -88,6 +92,7 @@ class TraversabilityConfig:
     hazard_needs_rise: bool = False
     depth_sigma_per_m2: float = 0.0
     rise_sigmas: float = 3.0
+    run_sigmas: float = 0.0
     latency_s: float = 0.0
     corridor: StoppingCorridor = CORRIDOR
 
@@ -111,8 +116,8 @@ class TraversabilityConfig:
             )
         if self.hazard_needs_rise and self.obstacle_min_rise_m <= 0.0:
             raise ValueError("hazard_needs_rise needs the rise test: obstacle_min_rise_m must be > 0")
-        if self.depth_sigma_per_m2 < 0.0 or self.rise_sigmas < 0.0 or self.latency_s < 0.0:
-            raise ValueError("depth_sigma_per_m2, rise_sigmas and latency_s must be >= 0")
+        if min(self.depth_sigma_per_m2, self.rise_sigmas, self.run_sigmas, self.latency_s) < 0.0:
+            raise ValueError("depth_sigma_per_m2, rise_sigmas, run_sigmas and latency_s must be >= 0")
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
 

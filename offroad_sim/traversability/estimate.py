@@ -67,6 +67,7 @@ def estimate(
     depth: np.ndarray | None = None,
     confidence: np.ndarray | None = None,
     config: TraversabilityConfig = DEFAULT_CONFIG,
+    yaw_rate_rps: float = 0.0,
 ) -> TraversabilityEstimate:
     """Estimates traversability from a label map, following the FCN paper's three criteria.
 
@@ -77,6 +78,7 @@ def estimate(
         depth: optional H x W planar depth [m]; without it the ground is taken as flat.
         confidence: optional H x W per-pixel confidence in [0, 1].
         config: all thresholds.
+        yaw_rate_rps: measured yaw rate [rad/s] (the hazard test's arc under ``latency_s``).
 
     Raises:
         ValueError: when a map's shape does not match the camera.
@@ -103,8 +105,14 @@ def estimate(
         path_ground_m=path_ground,
         heading=centroid_heading(labels, config=config),
         hazard=near_field_hazard(
-            labels, camera, speed_mps=speed_mps, depth=depth, confidence=confidence, config=config
-        ),
+            labels,
+            camera,
+            speed_mps=speed_mps,
+            depth=depth,
+            confidence=confidence,
+            config=config,
+            yaw_rate_rps=yaw_rate_rps,
+        ),  # fmt: skip
         near_class_share=_near_class_share(labels, region, camera, config.near_field_m),
     )
 

@@ -128,6 +128,7 @@ def raised_pixels(
     *,
     lut: np.ndarray = TRAIL_LUT,
     min_rise_m: np.ndarray | None = None,
+    run_slack_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """H x W bool: pixels of the classes in ``lut`` (default: trail) on the face of something that
     rises from the ground.
@@ -147,6 +148,9 @@ def raised_pixels(
         lut: 256 bools by label id, the classes tested.
         min_rise_m: optional H x W rise each pixel must clear instead of ``obstacle_min_rise_m``
             (at least that; larger where the depth is noisy) [m].
+        run_slack_m: optional H x W horizontal distance added to each pair's run before the slope
+            test [m]: depth noise along the ray moves two points together or apart, and a flat
+            pair whose run it shrank would pass for a steep face.
     """
     labels = as_label_map(labels)
     raised = np.zeros(labels.shape, dtype=bool)
@@ -163,6 +167,7 @@ def raised_pixels(
     foot_ok, cand, out = valid[r0 : min(h, r1 + k_max)], candidate[r0:r1], raised[r0:r1]
     slope2 = config.obstacle_min_slope**2
     need = config.obstacle_min_rise_m if min_rise_m is None else min_rise_m[r0:r1]
+    slack = None if run_slack_m is None else run_slack_m[r0:r1]
     for k in range(1, k_max + 1):
         n = min(r1 - r0, len(z) - k)
         if n <= 0:
@@ -170,9 +175,12 @@ def raised_pixels(
         rise = z[:n] - z[k : k + n]
         dx, dy = x[:n] - x[k : k + n], y[:n] - y[k : k + n]
         with np.errstate(invalid="ignore"):  # rise >= min_rise > 0, so squaring keeps the order
-            face = (rise >= (need if min_rise_m is None else need[:n])) & (
-                rise * rise > slope2 * (dx * dx + dy * dy)
-            )
+            if slack is None:
+                steep = rise * rise > slope2 * (dx * dx + dy * dy)
+            else:
+                run = np.sqrt(dx * dx + dy * dy) + slack[:n]
+                steep = rise * rise > slope2 * (run * run)
+            face = (rise >= (need if min_rise_m is None else need[:n])) & steep
         out[:n] |= face & cand[:n] & foot_ok[k : k + n]
     return raised
 
@@ -185,6 +193,7 @@ def near_field_hazard(
     depth: np.ndarray | None = None,
     confidence: np.ndarray | None = None,
     config: TraversabilityConfig = DEFAULT_CONFIG,
+    yaw_rate_rps: float = 0.0,
 ) -> NearFieldHazard:
     """Bins labelled pixels on the ground and tests the stopping corridor for non-traversable hits.
 
@@ -196,6 +205,8 @@ def near_field_hazard(
     ``hazard_needs_rise`` a non-traversable pixel counts only if it rises too. A cell is a hazard when it
     holds a non-traversable pixel inside the corridor (``hazard_side_margin_m`` inside its sides) and its neighbourhood (``hazard_cluster_cells``) holds
     at least ``min_hazard_hits`` of them. Corridor parts beyond ``grid_x_max_m`` are not seen.
+    With ``latency_s`` the corridor is the one of the pose the command will act at (see
+    :func:`in_corridor`).
 
     Args:
         labels: H x W label ids, H x W = camera image size.
@@ -204,6 +215,8 @@ def near_field_hazard(
         depth: optional H x W planar depth [m].
         confidence: optional H x W confidence in [0, 1], see ``hazard_min_confidence``.
         config: grid, limits and the corridor.
+        yaw_rate_rps: measured yaw rate [rad/s], positive = left (only with ``latency_s``: the arc
+            driven before the command acts).
     """
     flat_labels = as_label_map(labels).ravel()
     ray_x, ray_y, ray_z, ground_x, ground_y = _pixel_geometry(camera)
@@ -218,13 +231,18 @@ def near_field_hazard(
         # Points above the vehicle's clearance (tree canopies over the trail) block nothing.
         valid = (flat_labels != SKY) & (d > 0.0) & (d < config.far_limit_m) & (z < config.clearance_height_m)
         shape = np.shape(labels)[:2]
-        min_rise = None
+        min_rise = run_slack = None
         if config.depth_sigma_per_m2 > 0.0:  # a rise must clear the height noise of two points at this range
             with np.errstate(invalid="ignore"):
-                sigma_rise = np.float32(math.sqrt(2.0) * config.depth_sigma_per_m2) * np.abs(ray_z) * d * d
+                sigma_pair = np.float32(math.sqrt(2.0) * config.depth_sigma_per_m2) * d * d
                 min_rise = np.maximum(
-                    np.float32(config.obstacle_min_rise_m), np.float32(config.rise_sigmas) * sigma_rise
+                    np.float32(config.obstacle_min_rise_m),
+                    np.float32(config.rise_sigmas) * sigma_pair * np.abs(ray_z),
                 )
+                if config.run_sigmas > 0.0:  # and the slope test the run noise of the pair
+                    run_slack = (np.float32(config.run_sigmas) * sigma_pair * np.hypot(ray_x, ray_y)).reshape(
+                        shape
+                    )
             min_rise = min_rise.reshape(shape)
         # With hazard_needs_rise the test also decides on the pixels labelled non-traversable.
         raised = raised_pixels(
@@ -234,6 +252,7 @@ def near_field_hazard(
             config,
             lut=_TRAIL_OR_BLOCKED_LUT if config.hazard_needs_rise else TRAIL_LUT,
             min_rise_m=min_rise,
+            run_slack_m=run_slack,
         )
 
     nx = math.ceil(config.grid_x_max_m / config.grid_cell_m - 1e-9)
@@ -269,19 +288,62 @@ def near_field_hazard(
         raised=None if rises is None else np.bincount(cell[rises], minlength=nx * ny).reshape(nx, ny),
     )
 
-    corridor = config.corridor
-    length = corridor.length_m(speed_mps) + max(0.0, speed_mps) * config.latency_s
-    front = corridor.front_offset_m
-    far_end = front + max(length - config.hazard_margin_m, 0.0)
-    half_width = corridor.half_width_m - config.hazard_side_margin_m
-    inside = blocked & (np.abs(y) <= half_width) & (x >= front) & (x <= far_end)
+    length = config.corridor.length_m(speed_mps)
+    inside, x_acting = in_corridor(x, y, length, config, speed_mps, yaw_rate_rps)
+    inside &= blocked
     corridor_cells = cell[inside]
     hits = np.bincount(corridor_cells, minlength=nx * ny).reshape(nx, ny)
     hazard_cells = clustered_cells(hits, config).ravel()
     in_hazard = hazard_cells[corridor_cells]
     if not np.any(in_hazard):
         return NearFieldHazard(detected=False, distance_m=math.inf, corridor_length_m=length, grid=grid)
-    nearest = float(np.min(x[inside][in_hazard]))
+    nearest = float(np.min(x_acting[inside][in_hazard]))
     return NearFieldHazard(
-        detected=True, distance_m=max(0.0, nearest - front), corridor_length_m=length, grid=grid
-    )
+        detected=True, distance_m=max(0.0, nearest - config.corridor.front_offset_m), corridor_length_m=length,
+        grid=grid,
+    )  # fmt: skip
+
+
+def acting_pose(speed_mps: float, yaw_rate_rps: float, latency_s: float) -> tuple[float, float, float]:
+    """Where the vehicle will be when a command computed now acts: (x, y, yaw) in the current
+    vehicle frame [m, m, rad], driving on at ``speed_mps`` and ``yaw_rate_rps`` for ``latency_s``
+    (a circular arc)."""
+    v, yaw = max(0.0, speed_mps) * latency_s, yaw_rate_rps * latency_s
+    if abs(yaw) < 1e-9:
+        return v, 0.0, 0.0
+    radius = v / yaw
+    return radius * math.sin(yaw), radius * (1.0 - math.cos(yaw)), yaw
+
+
+def in_corridor(
+    x: np.ndarray,
+    y: np.ndarray,
+    length_m: float,
+    config: TraversabilityConfig,
+    speed_mps: float = 0.0,
+    yaw_rate_rps: float = 0.0,
+    near_slack_m: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which points (vehicle frame [m]) the stopping corridor holds, and their forward coordinate in
+    the frame the corridor is tested in [m] (less ``corridor.front_offset_m``: the distance ahead of
+    the bumper).
+
+    The corridor is ``length_m`` long ahead of the bumper, ``hazard_margin_m`` short of its end and
+    ``hazard_side_margin_m`` inside its sides. With ``latency_s``, it is the corridor of the pose the
+    vehicle will have when this frame's command acts (:func:`acting_pose`: on its current arc, so
+    on a bend it follows the bend instead of running straight off it), reaching back to the
+    current bumper (what lies in between is driven over before any command acts), and distances
+    are from the bumper at that pose. ``near_slack_m`` lets points that far behind the bumper in.
+    """
+    corridor = config.corridor
+    front = corridor.front_offset_m
+    far_end = front + max(length_m - config.hazard_margin_m, 0.0)
+    half_width = corridor.half_width_m - config.hazard_side_margin_m
+    back = 0.0
+    if config.latency_s > 0.0:
+        dx, dy, yaw = acting_pose(speed_mps, yaw_rate_rps, config.latency_s)
+        c, s = math.cos(yaw), math.sin(yaw)
+        x, y = c * (x - dx) + s * (y - dy), c * (y - dy) - s * (x - dx)
+        back = max(0.0, speed_mps) * config.latency_s
+    inside = (np.abs(y) <= half_width) & (x >= front - back - near_slack_m) & (x <= far_end)
+    return inside, x

@@ -62,7 +62,7 @@ class TraversabilityConfig:
         run_sigmas: with depth noise, the slope test adds this many standard deviations of the
             pair's horizontal run noise (``sqrt(2) * depth_sigma_per_m2 * Z^2`` along the ray) to the
             run: noise that pulls two far points of flat ground together must not make a face of
-            them. 0: the run as measured.
+            them (only with ``depth_sigma_per_m2`` > 0). 0: the run as measured.
         latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
             is longer by the distance driven meanwhile (``speed * latency_s``), so a brake acts
             where it would have acted without the latency.
@@ -92,7 +92,7 @@ class TraversabilityConfig:
     hazard_needs_rise: bool = False
     depth_sigma_per_m2: float = 0.0
     rise_sigmas: float = 3.0
-    run_sigmas: float = 0.0
+    run_sigmas: float = 3.0
     latency_s: float = 0.0
     corridor: StoppingCorridor = CORRIDOR
 

@@ -5,7 +5,7 @@
 
 Variants (``VARIANTS``) replace fields of the stack's ``TraversabilityConfig``: ``arc`` is the
 pilot with the arc corridor under latency and ``run_sigmas=0``; ``arc_run3`` adds the run-noise
-allowance of the slope test (3 sigma, now the default). Measured 2026-12-18, see docs/sensing.md.
+allowance of the slope test (3 sigma; not the default: it costs 7 m/s stops, see docs/sensing.md). Measured 2026-12-18, see docs/sensing.md.
 """
 
 import dataclasses

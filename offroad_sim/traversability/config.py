@@ -62,7 +62,10 @@ class TraversabilityConfig:
         run_sigmas: with depth noise, the slope test adds this many standard deviations of the
             pair's horizontal run noise (``sqrt(2) * depth_sigma_per_m2 * Z^2`` along the ray) to the
             run: noise that pulls two far points of flat ground together must not make a face of
-            them (only with ``depth_sigma_per_m2`` > 0). 0: the run as measured.
+            them (only with ``depth_sigma_per_m2`` > 0). 0 (the default): the run as measured.
+            3 took every phantom brake out of the zed2i tuning worlds on trail_rough, but delayed
+            the confirmation of far rocks and logs so that three 7 m/s stop cases of the braking
+            suite hit (docs/sensing.md).
         latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
             is longer by the distance driven meanwhile (``speed * latency_s``), so a brake acts
             where it would have acted without the latency.
@@ -92,7 +95,7 @@ class TraversabilityConfig:
     hazard_needs_rise: bool = False
     depth_sigma_per_m2: float = 0.0
     rise_sigmas: float = 3.0
-    run_sigmas: float = 3.0
+    run_sigmas: float = 0.0
     latency_s: float = 0.0
     corridor: StoppingCorridor = CORRIDOR
 

@@ -1,4 +1,4 @@
-# Tuning the default stack (issue 13): the hazard confidence gate and the hazard memory's views,
+# Tuning the default stack (0.1.0.dev7): the hazard confidence gate and the hazard memory's views,
 # on world seeds 1000-1019 of every short scenario. Run with the first 0.1.0.dev7 segmenter (stage 4),
 # which then shipped; it gave the gate 0.95 (default since). envs/campaigns/default_tuning_final.yaml
 # checks the gate again with the shipped segmenter (stage 5). Both are reported on other worlds,

@@ -85,6 +85,15 @@ def _cmd_regress(args: argparse.Namespace) -> int:
     comparison = None if baseline is None else compare(doc, baseline)
     if comparison is not None:
         doc["baseline"] = {"file": str(args.baseline), **comparison}
+        theirs = baseline.get("stack", {})
+        if theirs.get("key") != stack.key:  # e.g. a baseline measured under another rig
+            doc["baseline"]["stack_key_differs"] = {"baseline": theirs.get("key"), "this_run": stack.key}
+            print(
+                f"warning: --baseline {args.baseline} was measured with another stack (key {theirs.get('key')}, "
+                f"rig {theirs.get('rig', 'ideal')}) than this run (key {stack.key}, rig {stack.rig}); "
+                "the comparison is of different stacks",
+                file=sys.stderr,
+            )
     write_outputs(args.out, doc, frames, comparison)
     s = doc["summary"]
     nb = s["no_brake"]

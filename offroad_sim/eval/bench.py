@@ -31,7 +31,7 @@ SIZES = (64, 128, 256)
 SHADOWS = ("baked", "realtime", "off")
 CARRACING_ID = "CarRacing-v3"
 
-# Targets (issue 12), checked in the summary: (key, comparison, value, unit).
+# Throughput targets, checked in the summary: (key, comparison, value, unit).
 TARGETS = (
     ("env_labels_64px_steps_per_s", ">=", "1.5 x CarRacing-v3", "steps/s"),
     ("closed_loop_oracle_128px_steps_per_s", ">=", 120.0, "steps/s"),
@@ -277,7 +277,7 @@ def frame_cost_by_world(
 
 
 def long_world_costs(seeds=(0, 1, 2), repeats: int = 5) -> dict:
-    """trail_long against trail_easy (issue 12's target), against trail_long's own content on a
+    """trail_long against trail_easy (its target), against trail_long's own content on a
     150 m trail (what world size alone costs), and both drawn without props (what the terrain in
     view costs), timed together; ratios per seed and of the medians."""
     worlds = {

@@ -2,10 +2,13 @@
 (trail_rough, and rock_on_trail capped at 300 steps), one JSON line per episode.
 
     MUJOCO_GL=egl python tools/tune_pilot.py arc,arc_run3 docs/tuning_rig_pilot/episodes.jsonl
+    MUJOCO_GL=egl python tools/tune_pilot.py mem2 docs/tuning_rig_pilot/episodes_memory2.jsonl
 
 Variants (``VARIANTS``) replace fields of the stack's ``TraversabilityConfig``: ``arc`` is the
 pilot with the arc corridor under latency and ``run_sigmas=0``; ``arc_run3`` adds the run-noise
-allowance of the slope test (3 sigma; not the default: it costs 7 m/s stops, see docs/sensing.md). Measured 2026-12-18, see docs/sensing.md.
+allowance of the slope test (3 sigma; not the default: it costs 7 m/s stops, see docs/sensing.md);
+``mem2`` confirms a hazard in two views instead of three (the default under such rigs now). Every
+variant but ``mem2`` uses three views (``hazard_memory=3``). Measured 2026-12-18, see docs/sensing.md.
 """
 
 import dataclasses
@@ -14,7 +17,12 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-VARIANTS = {"arc": {"run_sigmas": 0.0}, "arc_run3": {"run_sigmas": 3.0}, "arc_run2": {"run_sigmas": 2.0}}
+VARIANTS = {
+    "arc": {"run_sigmas": 0.0},
+    "arc_run3": {"run_sigmas": 3.0},
+    "arc_run2": {"run_sigmas": 2.0},
+    "mem2": {"memory": 2},
+}
 
 
 def run(args):
@@ -24,8 +32,9 @@ def run(args):
     from offroad_sim.rollout.runner import run_episode
     from offroad_sim.rollout.stack import Stack
 
-    st = Stack("x", perception="default")
-    cfg = dataclasses.replace(st.traversability(), **VARIANTS[name])
+    v = dict(VARIANTS[name])
+    st = Stack("x", perception="default", hazard_memory=v.pop("memory", 3))
+    cfg = dataclasses.replace(st.traversability(), **v)
     rec = run_episode(
         scenario,
         seed,

@@ -8,4 +8,4 @@ scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "12000:12060"
 stacks:
   - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
-  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}
+  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}

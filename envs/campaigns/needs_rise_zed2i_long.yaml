@@ -6,4 +6,4 @@ scenarios: [trail_long]
 seeds: "12000:12004"
 stacks:
   - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
-  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}
+  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}

@@ -8,4 +8,4 @@ seeds: "12000:12300"
 max_steps: 300
 stacks:
   - {name: default_zed2i, perception: default, rig: zed2i, hazard_needs_rise: false}
-  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}
+  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}

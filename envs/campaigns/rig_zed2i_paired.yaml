@@ -6,4 +6,4 @@ scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "9000:9028"
 stacks:
   - {name: default_ideal, perception: default, rig: ideal}
-  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}
+  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}

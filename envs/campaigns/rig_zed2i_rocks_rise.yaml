@@ -5,4 +5,4 @@ scenarios: [rock_on_trail]
 seeds: "9000:9200"
 max_steps: 300
 stacks:
-  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true}
+  - {name: default_zed2i_rise, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}

@@ -9,6 +9,6 @@ scenarios: [trail_rough, rock_on_trail]
 seeds: "7100:7140"
 max_steps: 300
 stacks:
-  - {name: zed2i_rise_3sigma, perception: default, rig: zed2i, hazard_needs_rise: true}
-  - {name: zed2i_rise_4sigma, perception: default, rig: zed2i, hazard_needs_rise: true, rise_sigmas: 4}
-  - {name: zed2i_rise_5sigma, perception: default, rig: zed2i, hazard_needs_rise: true, rise_sigmas: 5}
+  - {name: zed2i_rise_3sigma, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3}
+  - {name: zed2i_rise_4sigma, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3, rise_sigmas: 4}
+  - {name: zed2i_rise_5sigma, perception: default, rig: zed2i, hazard_needs_rise: true, hazard_memory: 3, rise_sigmas: 5}

@@ -47,6 +47,9 @@ DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, b
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
 DriverFactory = Callable[["Stack", TraversabilityConfig, "HazardMemoryConfig | None"], Driver]
 _FACTORIES: dict[str, DriverFactory] = {}
+# Views a hazard needs under a rig that measures depth, with the rise gate on: each view is then
+# the segmenter's label and the depth's rise, two kinds of evidence (exact depth: the memory's own 3).
+RIG_MEMORY_FRAMES = 2
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,8 @@ class Stack:
         name: unique within a campaign.
         perception: ``oracle``, ``default``, a checkpoint folder, ``FILE.onnx``/``FILE.pt`` or
             ``package.module:factory`` (see :mod:`offroad_sim.perception.runtime.resolve`).
-        hazard_memory: views a hazard needs before the pilot (or the shield) brakes (None: default).
+        hazard_memory: views a hazard needs before the pilot (or the shield) brakes (None: the
+            default, see :meth:`memory_frames`).
         hazard_min_confidence: the pilot's (or the shield's) hazard confidence gate (None: default).
         camera_px: forward camera size [px].
         policy: a policy folder or ``default`` drives instead of the pilot (None: the pilot).
@@ -108,6 +112,17 @@ class Stack:
             return self.hazard_needs_rise
         return self.sensor_rig().depth.model != "exact"
 
+    def memory_frames(self) -> int | None:
+        """Views a hazard needs: ``hazard_memory`` where it is set; else :data:`RIG_MEMORY_FRAMES`
+        under a rig that measures depth with the rise gate on (a view needs both the label and the
+        depth's rise there, and at 7 m/s a third view came too late for a small rock); None (the
+        memory's default, 3) otherwise."""
+        if self.hazard_memory is not None:
+            return self.hazard_memory
+        if self.needs_rise() and self.sensor_rig().depth.model != "exact":
+            return RIG_MEMORY_FRAMES
+        return None
+
     def settings(self) -> dict[str, Any]:
         """Everything that changes how the stack drives (the name does not). A pilot stack leaves
         out ``policy`` and ``shield``, so its key is the one it had before policies existed."""
@@ -121,7 +136,8 @@ class Stack:
         rig = self.sensor_rig()
         if not rig.is_ideal:  # the rig's values, not its name: a rig file edited in place is another stack
             out["rig"] = rig.settings()
-        if self.needs_rise():  # the behaviour, not how it was asked for
+        out["hazard_memory"] = self.memory_frames()  # the behaviour, not how it was asked for
+        if self.needs_rise():
             out["hazard_needs_rise"] = True
         else:  # so that stacks without it keep the keys they had
             del out["hazard_needs_rise"]
@@ -148,7 +164,7 @@ class Stack:
 
     def memory(self) -> HazardMemoryConfig | None:
         """The pilot's (or the shield's) hazard memory (see :func:`hazard_memory_config`)."""
-        return hazard_memory_config(self.hazard_memory)
+        return hazard_memory_config(self.memory_frames())
 
     def record(self) -> dict[str, Any]:
         """What an episode's score records of the stack that drove it."""

@@ -41,6 +41,7 @@ nav:
   - The Gymnasium env: env.md
   - Perception:
       - Models, data, training: perception.md
+      - Evaluate your segmenter: evaluate_your_segmenter.md
       - Perception sources: perception_sources.md
       - The papers' studies: studies.md
   - Sensing: sensing.md

@@ -1,6 +1,6 @@
 """Golden outputs of a tree, to show that a refactor changed nothing.
 
-    python tools/golden.py record OUT [--only frames,drive,campaign,suite,policy]
+    python tools/golden.py record OUT [--only frames,drive,campaign,suite,policy] [--rig ideal]
     python tools/golden.py compare A B
 
 ``record`` drives only public entry points (``gymnasium.make`` and the ``offroad-sim`` command line),
@@ -14,6 +14,9 @@ so the same script runs on the tree before and after a change of module layout:
   ``events.parquet``;
 - ``suite``: the braking suite's ``results.json`` on the shipped model;
 - ``policy``: a ``train-policy`` smoke run's evaluations (after behaviour cloning, periodic, final).
+
+``--rig NAME`` gives every drive, campaign stack and suite run that rig (``--rig ideal`` on a tree
+whose default rig is another one, to show that exact sensing changed nothing).
 
 ``compare`` checks every array bit for bit and every row and field of A for equality in B, leaving
 out only what measures time (wall clock, CPU seconds, dates) and the output folder's own path; it
@@ -48,6 +51,9 @@ stacks:
   - {name: pilot_default, perception: default}
   - {name: policy_shield, perception: default, policy: default, shield: true}
 """
+
+
+RIG: list[str] = []  # ["--rig", NAME] with record --rig
 
 
 def cli(*args: str) -> None:
@@ -93,12 +99,12 @@ def record_drive(out: Path) -> None:
                           "default", "--shield", "--max-steps", "200"],
     }  # fmt: skip
     for name, args in runs.items():
-        cli("drive", *args, "--no-video", "--out", str(out / "drive" / name))
+        cli("drive", *args, *RIG, "--no-video", "--out", str(out / "drive" / name))
 
 
 def record_campaign(out: Path) -> None:
     spec = out / "campaign.yaml"
-    spec.write_text(CAMPAIGN)
+    spec.write_text(CAMPAIGN if not RIG else CAMPAIGN.replace("}\n", f", rig: {RIG[1]}}}\n"))
     cli("evaluate", "--campaign", str(spec), "--out", str(out / "campaign"), "--workers", "2")
 
 
@@ -113,6 +119,7 @@ def record_suite(out: Path) -> None:
         "2",
         "--out",
         str(out / "suite"),
+        *RIG,
     )
 
 
@@ -224,6 +231,7 @@ def main() -> int:
     p = sub.add_parser("record")
     p.add_argument("out", type=Path)
     p.add_argument("--only", default=",".join(PARTS), help="comma-separated parts: " + ", ".join(PARTS))
+    p.add_argument("--rig", default=None, help="the rig of every drive, campaign stack and suite run")
     p = sub.add_parser("compare")
     p.add_argument("a", type=Path)
     p.add_argument("b", type=Path)
@@ -234,6 +242,8 @@ def main() -> int:
     if bad:
         parser.error(f"--only: unknown parts {bad}; allowed: {', '.join(PARTS)}")
     if args.cmd == "record":
+        if args.rig:
+            RIG[:] = ["--rig", args.rig]
         record(args.out, parts)
         return 0
     return compare(args.a, args.b, parts)

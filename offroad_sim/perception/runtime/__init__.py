@@ -1,6 +1,7 @@
 """Running segmenters: the :class:`Segmenter` protocol and :class:`Segmentation`, the checkpoint
-format (:mod:`.checkpoint`), the eager torch and ONNX Runtime runtimes, :func:`load_segmenter`, and
-the one resolver of ``--perception`` values (:func:`make_segmenter`).
+format (:mod:`.checkpoint`), the eager torch and ONNX Runtime runtimes, :func:`load_segmenter`, a
+user's own ONNX, TorchScript or Python segmenter (:mod:`.external`), and the one resolver of
+``--perception`` values (:func:`make_segmenter`).
 
 The names below are imported on first use, so that ``import offroad_sim.perception.runtime.segmenter``
 (numpy only, what the pilot needs) does not load torch.
@@ -24,7 +25,20 @@ _NAMES = {
         "onnx_model",
     ),  # fmt: skip
     "load": ("RUNTIMES", "RUNTIME_ENV", "load_segmenter", "resolve_runtime"),
-    "resolve": ("check_perception", "make_segmenter", "resolve_segmenter"),
+    "external": (
+        "EntryPointSegmenter",
+        "FileSegmenter",
+        "PerceptionConfig",
+        "PerceptionError",
+        "load_perception_config",
+    ),
+    "resolve": (
+        "check_perception",
+        "make_segmenter",
+        "perception_identity",
+        "perception_kind",
+        "resolve_segmenter",
+    ),
 }
 _MODULE_OF = {name: module for module, names in _NAMES.items() for name in names}
 __all__ = sorted(_MODULE_OF)

@@ -171,8 +171,7 @@ class PerceptionConfig:
             )
         scores = scores.astype(np.float32, copy=False)
         if self.output_kind == "logits":
-            probs = np.exp(scores - scores.max(axis=-1, keepdims=True))
-            probs /= probs.sum(axis=-1, keepdims=True)
+            probs = _softmax(scores)
         else:
             probs = scores
             total = probs.sum(axis=-1) if check else None
@@ -206,17 +205,27 @@ class MappedSegmentation(Segmentation):
         return self._confidence
 
 
+def _max_last(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arg-max (uint8; the first of equal maxima) and max over the last axis."""
+    return a.argmax(axis=-1).astype(np.uint8), a.max(axis=-1)
+
+
+def _softmax(scores: np.ndarray) -> np.ndarray:
+    """Softmax over the last axis (float32)."""
+    probs = np.exp(scores - scores.max(axis=-1, keepdims=True))
+    probs /= probs.sum(axis=-1, keepdims=True)
+    return probs
+
+
 def _to_ycor(probs: np.ndarray, cmap: ClassMap, frame_hw: tuple[int, int]) -> Segmentation:
     """(h, w, C) model-class probabilities -> YCOR labels, (H, W, 8) probabilities and confidence."""
     if cmap.is_identity:
         ycor = probs
-        labels = probs.argmax(axis=-1).astype(np.uint8)
-        confidence = np.take_along_axis(probs, labels[..., None].astype(np.intp), axis=-1)[..., 0]
+        labels, confidence = _max_last(probs)  # the arg-max class and its probability
     else:
         matrix = np.concatenate([cmap.matrix, (cmap.lut[: cmap.num_classes] == UNKNOWN)[:, None]], axis=1)
         summed = probs @ matrix.astype(np.float32)  # (h, w, 9): the eight YCOR classes, then ignore
-        best = summed.argmax(axis=-1)
-        confidence = np.take_along_axis(summed, best[..., None], axis=-1)[..., 0]
+        best, confidence = _max_last(summed)
         labels = np.where(best == NUM_CLASSES, UNKNOWN, best).astype(np.uint8)
         ycor = summed[..., :NUM_CLASSES]
     return MappedSegmentation(

@@ -123,7 +123,13 @@ def test_hazard_needs_rise_reaches_the_pilot(tmp_path):
 
 def test_the_hazard_memory_reaches_the_pilot_and_is_checked(tmp_path, capsys):
     args = ["drive", "--scenario", "trail_easy", "--seed", "0", "--max-steps", "5", "--no-video"]
-    for flag, frames in ((["--hazard-memory", "0"], 0), ([], 3), (["--hazard-memory", "5"], 5)):
+    cases = (
+        (["--hazard-memory", "0"], 0),
+        ([], 2),  # two views under the default rig (zed2i, the rise gate on)
+        (["--rig", "ideal"], 3),  # three with exact depth
+        (["--hazard-memory", "5"], 5),
+    )
+    for flag, frames in cases:
         out = tmp_path / f"m{frames}"
         assert main([*args, "--out", str(out), *flag]) == 0
         assert json.loads((out / "score.json").read_text())["hazard_memory_frames"] == frames

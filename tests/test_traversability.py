@@ -451,10 +451,20 @@ def test_under_noisy_depth_the_rise_test_asks_a_rise_above_the_noise():
 
 
 def test_a_latency_lengthens_the_tested_corridor_by_the_distance_driven_meanwhile():
-    labels = np.full((CAMERA.height, CAMERA.width), SMOOTH_TRAIL, np.uint8)
-    base = near_field_hazard(labels, CAMERA, speed_mps=5.0)
-    late = near_field_hazard(labels, CAMERA, speed_mps=5.0, config=TraversabilityConfig(latency_s=0.2))
-    assert late.corridor_length_m == pytest.approx(base.corridor_length_m + 1.0)
+    # A box just beyond the corridor's far end at 5 m/s: out of reach without latency; with 0.3 s
+    # the corridor of the acting pose, 1.5 m on, holds it, and its distance counts from there.
+    far_end = CORRIDOR.front_offset_m + CORRIDOR.length_m(5.0) - TraversabilityConfig().hazard_margin_m
+    labels, depth, _ = scene_with_box((far_end + 0.2, far_end + 1.2), (-0.3, 0.3))
+    base = near_field_hazard(labels, CAMERA, speed_mps=5.0, depth=depth)
+    late = near_field_hazard(
+        labels, CAMERA, speed_mps=5.0, depth=depth, config=TraversabilityConfig(latency_s=0.2)
+    )
+    assert not base.detected and late.detected
+    assert late.corridor_length_m == pytest.approx(base.corridor_length_m)  # the acting pose's corridor
+    # From the acting bumper: 1.5 m less than from the current one (the nearest counted pixel lies
+    # up to about 1 m into the box: its bottom row is dropped, rows are 0.4 m apart out there).
+    nearest = far_end + 0.2 - CORRIDOR.front_offset_m - 1.5
+    assert nearest <= late.distance_m <= nearest + 1.0
     with pytest.raises(ValueError, match="latency_s"):
         TraversabilityConfig(latency_s=-0.1)
 

@@ -29,7 +29,7 @@ def test_the_card_table_shows_every_scenario_measured():
         "trail_long",
     }
     for name, entry in RECORD["scenarios"].items():
-        assert entry["miou"] >= 0.80, name  # issue 13: at least 0.80 on each scenario's unseen worlds
+        assert entry["miou"] >= 0.80, name  # the goal: at least 0.80 on each scenario's unseen worlds
         assert f"| {name} | **{entry['miou']:.3f}** |" in card, name
 
 

@@ -3,6 +3,7 @@ and the one YAML reader of the strict input files."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import uuid
@@ -119,3 +120,25 @@ def save_figure(path: str | Path, fig: Any, dpi: int = 120) -> Path:
         return atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight", format="png"))
     finally:
         plt.close(fig)
+
+
+def load_entry_point(entry_point: str, flag: str, error: type[Exception] = ValueError) -> Any:
+    """The object ``package.module:name`` names (a user's driver or segmenter factory).
+
+    Raises:
+        error: a malformed name, a module that does not import, or no such attribute (each
+            naming ``flag`` and the entry point).
+    """
+    module, sep, attr = entry_point.partition(":")
+    if not sep or not module or not attr:
+        raise error(f"{flag}: expected package.module:factory, got {entry_point!r}")
+    try:
+        mod = importlib.import_module(module)
+    except Exception as exc:  # the user's module: any error in it is bad input
+        raise error(
+            f"{flag}: cannot import {module!r} of {entry_point!r} ({type(exc).__name__}: {exc})"
+        ) from None
+    try:
+        return getattr(mod, attr)
+    except AttributeError:
+        raise error(f"{flag}: {module!r} has no {attr!r} ({entry_point!r})") from None

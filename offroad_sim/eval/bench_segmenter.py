@@ -63,6 +63,29 @@ def wait_for_quiet(max_busy_cores: float = 0.15, window_s: float = 0.5, timeout_
     return False
 
 
+def time_in_turns(
+    options: dict, frame: np.ndarray, *, rounds: int, block: int, pause_s: float, quiet: bool
+) -> tuple[dict[str, list[float]], int]:
+    """Each segmenter's ``predict`` times [ms] on ``frame``, the segmenters taking turns in blocks
+    of ``block`` timed calls (after 2 untimed ones), ``rounds`` times, with a pause (and with
+    ``quiet`` a wait for an idle machine) before each block; and how many blocks found it idle."""
+    import time
+
+    times: dict[str, list[float]] = {name: [] for name in options}
+    quiet_blocks = 0
+    for _ in range(rounds):
+        for name, segmenter in options.items():
+            time.sleep(pause_s)
+            quiet_blocks += bool(quiet) and wait_for_quiet()
+            for _ in range(2):
+                segmenter.predict(frame)
+            for _ in range(block):
+                start = time.perf_counter()
+                segmenter.predict(frame)
+                times[name].append(1000.0 * (time.perf_counter() - start))
+    return times, quiet_blocks
+
+
 def compare_latency(
     checkpoint: str | Path = "default",
     frame: np.ndarray | None = None,
@@ -82,7 +105,6 @@ def compare_latency(
     "block", "runtimes": {name: {"median_ms", "p10_ms", "p90_ms", "ratio_vs_torch", "labels_equal",
     "max_prob_diff"}}}``; the last two compare the runtime's output with torch's on that frame.
     """
-    import time
 
     frame = rendered_frame() if frame is None else frame
     torch_seg = load_segmenter(checkpoint, runtime="torch")
@@ -93,18 +115,9 @@ def compare_latency(
     spinning.session = OnnxSession(spinning.onnx_path or export_graph(torch_seg), 2, spin=True)
     options["onnx_threads2_spin"] = spinning
 
-    times: dict[str, list[float]] = {name: [] for name in options}
-    quiet_blocks = 0
-    for _ in range(rounds):
-        for name, segmenter in options.items():
-            time.sleep(pause_s)
-            quiet_blocks += bool(quiet) and wait_for_quiet()
-            for _ in range(2):
-                segmenter.predict(frame)
-            for _ in range(block):
-                start = time.perf_counter()
-                segmenter.predict(frame)
-                times[name].append(1000.0 * (time.perf_counter() - start))
+    times, quiet_blocks = time_in_turns(
+        options, frame, rounds=rounds, block=block, pause_s=pause_s, quiet=quiet
+    )
     reference = torch_seg.predict(frame)
     base = float(np.median(times["torch"]))
     table = {}
@@ -157,18 +170,7 @@ def compare_user_file(checkpoint: str | Path = "default", *, rounds: int = 8, bl
                "output": {"kind": "probabilities", "layout": "nhwc", "name": "probabilities"}, "classes": classes}  # fmt: skip
         user = FileSegmenter(path, parse_perception_config(raw, "bench", "user_file"))
         options = {"shipped_onnx": shipped, "user_file": user}
-        times: dict[str, list[float]] = {name: [] for name in options}
-        for _ in range(rounds):
-            for name, seg in options.items():
-                time.sleep(0.2)
-                if quiet:
-                    wait_for_quiet()
-                for _ in range(2):
-                    seg.predict(frame)
-                for _ in range(block):
-                    start = time.perf_counter()
-                    seg.predict(frame)
-                    times[name].append(1000.0 * (time.perf_counter() - start))
+        times, _ = time_in_turns(options, frame, rounds=rounds, block=block, pause_s=0.2, quiet=quiet)
         equal = float((user.predict(frame).labels == shipped.predict(frame).labels).mean())
     rugd = load_class_map("rugd")
     rng = np.random.default_rng(0)

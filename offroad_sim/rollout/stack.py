@@ -27,6 +27,7 @@ from typing import Any
 
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemoryConfig
 from offroad_sim.errors import InputError
+from offroad_sim.io import load_entry_point as io_load_entry_point
 from offroad_sim.perception.runtime.resolve import (
     check_perception,
     file_digest,
@@ -175,27 +176,13 @@ class Stack:
 
 
 def load_entry_point(entry_point: str, flag: str = "--driver"):
-    """The object ``package.module:name`` names.
+    """The object ``package.module:name`` names (:func:`offroad_sim.io.load_entry_point`).
 
     Raises:
         InputError: a malformed name, a module that does not import, or no such attribute (each
             naming the entry point).
     """
-    module, sep, attr = entry_point.partition(":")
-    if not sep or not module or not attr:
-        raise InputError(f"{flag}: expected package.module:factory, got {entry_point!r}")
-    import importlib
-
-    try:
-        mod = importlib.import_module(module)
-    except Exception as exc:  # the user's module: any error in it is bad input
-        raise InputError(
-            f"{flag}: cannot import {module!r} of {entry_point!r} ({type(exc).__name__}: {exc})"
-        ) from None
-    try:
-        return getattr(mod, attr)
-    except AttributeError:
-        raise InputError(f"{flag}: {module!r} has no {attr!r} ({entry_point!r})") from None
+    return io_load_entry_point(entry_point, flag, InputError)
 
 
 def user_driver(stack: Stack) -> Driver:

@@ -37,7 +37,6 @@ naming the entry point.
 
 from __future__ import annotations
 
-import importlib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +47,7 @@ import yaml
 
 from offroad_sim.classes import CLASS_NAMES, NUM_CLASSES
 from offroad_sim.errors import InputError
+from offroad_sim.io import load_entry_point
 from offroad_sim.perception.data.class_maps import (
     UNKNOWN,
     ClassMap,
@@ -588,16 +588,8 @@ class EntryPointSegmenter:
 
 
 def _import_factory(entry_point: str):
-    module, sep, attr = entry_point.partition(":")
-    if not sep or not module or not attr:
-        raise PerceptionError(f"--perception: expected package.module:factory, got {entry_point!r}")
-    try:
-        mod = importlib.import_module(module)
-    except Exception as exc:
-        raise PerceptionError(
-            f"--perception: cannot import {module!r} of {entry_point!r} ({type(exc).__name__}: {exc})"
-        ) from None
-    factory = getattr(mod, attr, None)
+    factory = load_entry_point(entry_point, "--perception", PerceptionError)
     if not callable(factory):
+        module, _, attr = entry_point.partition(":")
         raise PerceptionError(f"--perception: {module!r} has no callable {attr!r} ({entry_point!r})")
     return factory

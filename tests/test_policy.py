@@ -352,13 +352,16 @@ def test_loaded_policy_is_a_driver_without_a_folder():
 
 def test_train_policy_cli_end_to_end_and_resume(tmp_path, capsys):
     out = tmp_path / "run"
-    args = ["train-policy", "--perception", "oracle", "--scenarios", "trail_easy", "--seeds", "0:4",
+    args = ["train-policy", "--perception", "oracle", "--mix", "trail_easy=1,cases=1", "--reward", "shaped",
+            "--dagger-hazard-weight", "2", "--seeds", "0:4",
             "--eval-seeds", "10:11", "--bc-episodes", "1", "--bc-epochs", "1", "--timesteps", "256",
             "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "128", "--size-px", "16",
             "--workers", "1", "--out", str(out)]  # fmt: skip
     assert main(args) == 0
     meta = json.loads((out / "policy.json").read_text())
     assert meta["algorithm"] == "ppo" and meta["observation"]["size_px"] == 16
+    assert meta["mix"] == {"trail_easy": 1.0, "cases": 1.0} and meta["scenarios"] == ["trail_easy"]
+    assert meta["reward"] == "shaped" and meta["shaping"]["collision_penalty"] == 50.0
     assert meta["training"]["env_steps"] >= 256 and meta["training"]["demo_steps"] > 0
     assert (out / "bc" / "model.zip").exists() and (out / "curves.png").exists()
     assert (out / "checkpoints" / "latest.zip").exists()

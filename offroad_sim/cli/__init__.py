@@ -348,8 +348,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
     _add_perception_arguments(p, "default", "the labels the policy sees")
     p.add_argument(
-        "--scenarios", default="trail_easy,trail_rough", help="comma-separated; env i drives scenario i mod n"
+        "--scenarios", default="trail_easy,trail_rough", help="comma-separated, equal weights (see --mix)"
     )
+    p.add_argument(
+        "--mix",
+        default=None,
+        metavar="NAME=W,...",
+        help="weighted training mix drawn at every reset, e.g. trail_rough=2,rock_on_trail=1,cases=1 "
+        "(cases: braking-style case worlds of our own); replaces --scenarios",
+    )
+    p.add_argument(
+        "--reward", choices=("env", "shaped"), default="env",
+        help="env: the env's documented reward; shaped: plus the stop shaping of offroad_sim.learn.reward",
+    )  # fmt: skip
+    p.add_argument(
+        "--rig", default="ideal", metavar="NAME|FILE",
+        help="sensor rig of the training envs, demonstrations and evaluations (default: ideal)",
+    )  # fmt: skip
+    p.add_argument(
+        "--dagger-hazard-weight", type=float, default=1.0,
+        help="DAgger rounds weigh the mix's hazard entries (rock_on_trail, cases) this many times more",
+    )  # fmt: skip
+    p.add_argument(
+        "--stop-patience-s", type=float, default=4.0,
+        help="end a training episode after standing still this long [s] (0: never)",
+    )  # fmt: skip
     p.add_argument("--seeds", default="1000:1100", help="training world seeds A:B")
     p.add_argument(
         "--eval-seeds", default="1100:1103", help="held-out world seeds of the evaluations (disjoint)"

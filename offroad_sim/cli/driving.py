@@ -135,16 +135,17 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from offroad_sim.perception.runtime.resolve import check_perception
 
     seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
-    scenarios = tuple(s for s in args.scenarios.split(",") if s)
-    from offroad_sim.world import load_scenario
+    from offroad_sim.learn.mix import ScenarioMix
+    from offroad_sim.sensors import load_rig
 
-    for name in scenarios:
-        load_scenario(name)  # an unknown scenario fails here, naming it
+    mix = ScenarioMix.parse(args.mix or args.scenarios)  # an unknown scenario fails here, naming it
+    load_rig(args.rig)
     check_perception(args.perception, args.perception_config)  # before any worker starts
     _load_user_perception(args.perception, args.perception_config)
     cfg = TrainConfig(
         out=Path(args.out), algo=args.algo, perception=args.perception,
-        perception_config=args.perception_config, scenarios=scenarios,
+        perception_config=args.perception_config, mix=mix, reward=args.reward, rig=args.rig,
+        dagger_hazard_weight=args.dagger_hazard_weight, stop_patience_s=args.stop_patience_s,
         seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,
         n_envs=args.n_envs, bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
         bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,

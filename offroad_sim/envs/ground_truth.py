@@ -56,9 +56,12 @@ class GroundTruth:
         c, s = math.cos(yaw), math.sin(yaw)
         return x + c * lx - s * ly, y + s * lx + c * ly
 
-    def corridor_status(self, x: float, y: float, yaw: float, speed_mps: float) -> CorridorStatus:
-        """The corridor at pose (x, y, yaw) [m, rad] and speed [m/s]."""
-        length = min(self.corridor.length_m(speed_mps), MAX_CORRIDOR_M)
+    def corridor_status(
+        self, x: float, y: float, yaw: float, speed_mps: float, length_m: float | None = None
+    ) -> CorridorStatus:
+        """The corridor at pose (x, y, yaw) [m, rad] and speed [m/s]; ``length_m`` [m] replaces the
+        stopping length of that speed (at most ``MAX_CORRIDOR_M``)."""
+        length = min(self.corridor.length_m(speed_mps) if length_m is None else length_m, MAX_CORRIDOR_M)
         n = int(math.floor(length / SAMPLE_M + 1e-9)) + 1
         wx, wy = self._to_world(x, y, yaw, self._cx[:n], self._cy[:n])
         r, c = self.world.raster_index(wx, wy)

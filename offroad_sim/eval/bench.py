@@ -393,7 +393,7 @@ def policy_training_env_steps_per_s(
     from offroad_sim.perception.runtime.load import RUNTIME_ENV
 
     with tempfile.TemporaryDirectory() as tmp, _env_var(RUNTIME_ENV, runtime or "auto"):
-        cfg = TrainConfig(out=Path(tmp), perception=perception, scenarios=("trail_easy",), seeds=(0, 8),
+        cfg = TrainConfig(out=Path(tmp), perception=perception, mix="trail_easy", seeds=(0, 8),
                           eval_seeds=(8, 9), n_envs=2, spec=ObservationSpec(64, 2), progress=False)  # fmt: skip
         venv = make_vec_env(cfg, batched=batched)
         try:

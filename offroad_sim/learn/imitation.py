@@ -37,6 +37,11 @@ GAMMA = 0.99  # discount of the value targets (PPO's default)
 EXPERT = Stack("expert", perception="oracle", rig="ideal")  # the pilot on ground-truth labels, exact sensing
 
 
+def expert_stack(rig: str = "ideal") -> Stack:
+    """The expert under ``rig``: the default pilot on ground-truth labels, sensing as the learner's env."""
+    return EXPERT if rig == "ideal" else Stack("expert", perception="oracle", rig=rig)
+
+
 @dataclass
 class Demonstrations:
     """Observation/expert-action pairs and the discounted return from each step (value targets).
@@ -102,11 +107,11 @@ class ImitationDriver:
 
     def __init__(
         self, spec: ObservationSpec, perception: str, learner: LoadedPolicy | None = None,
-        beta: float = 1.0, seed: int = 0, perception_config: str | None = None,
+        beta: float = 1.0, seed: int = 0, perception_config: str | None = None, rig: str = "ideal",
     ) -> None:  # fmt: skip
         self.spec, self.learner, self.beta = spec, learner, beta
         self.name = f"imitation/{perception}/beta{beta:g}"
-        self.expert = make_driver(EXPERT)
+        self.expert = make_driver(expert_stack(rig))
         self.segmenter = resolve_segmenter(perception, perception_config)
         self._rng = np.random.default_rng(seed)
         self.builder: PolicyObservation | None = None
@@ -134,12 +139,16 @@ _WORKER: dict[str, Any] = {}
 
 def demo_job(job: dict[str, Any]) -> dict[str, Any]:
     """One demonstration episode (runs in a pool worker): ``scenario``, ``seed``, ``perception``,
-    ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``."""
-    px = job["camera_px"]
-    env_key = f"env/{job['scenario']}/{px}"
+    ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``; optional ``rig``
+    (default ``ideal``) and ``case`` (a :func:`~offroad_sim.learn.mix.random_case` on base
+    ``scenario``: the episode drives its case world, starting at its speed)."""
+    from offroad_sim.learn.mix import STOP_PATIENCE_S, StopWatch, build_case
+
+    px, rig = job["camera_px"], job.get("rig", "ideal")
+    env_key = f"env/{job['scenario']}/{px}/{rig}"
     if env_key not in _WORKER:
         _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
-                                    camera_height=px)  # fmt: skip
+                                    camera_height=px, rig=rig)  # fmt: skip
     learner = None
     if job["learner"] is not None:
         key = f"learner/{job['learner']}"
@@ -147,9 +156,14 @@ def demo_job(job: dict[str, Any]) -> dict[str, Any]:
             _WORKER[key] = load_policy(job["learner"])
         learner = _WORKER[key]
     driver = ImitationDriver(ObservationSpec.from_dict(job["spec"]), job["perception"], learner, job["beta"],
-                             seed=job["seed"], perception_config=job.get("perception_config"))  # fmt: skip
+                             seed=job["seed"], perception_config=job.get("perception_config"), rig=rig)  # fmt: skip
+    case = job.get("case")
+    options = {"world": build_case(case, job["seed"]), "speed_mps": case["speed_mps"]} if case else None
+    env = _WORKER[env_key]
+    watch = StopWatch(job.get("stop_patience_s", STOP_PATIENCE_S), env.unwrapped.control_dt)
+    watch.reset(case["speed_mps"] if case else 0.0)
     rewards: list[float] = []
-    rec = run_driver(_WORKER[env_key], driver, seed=job["seed"],
+    rec = run_driver(env, driver, seed=job["seed"], options=options, until=lambda v: watch.update(v.info["speed_mps"]),
                      on_step=lambda v: rewards.append(float(sum(v.info["reward_info"].values()))))  # fmt: skip
     obs = {k: np.stack([o[k] for o in driver.obs]) for k in driver.obs[0]}
     return {"obs": obs, "actions": np.stack(driver.actions), "returns": discounted(np.array(rewards)),

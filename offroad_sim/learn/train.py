@@ -13,6 +13,13 @@ Layout of ``OUT``::
     monitor*.csv, tb/        VecMonitor episodes (a file per resumed segment) and TensorBoard logs
     curves.png               training curves
 
+Every reset of every RL worker and every demonstration draws its scenario (or a braking-style case
+world) and world seed from the run's weighted mix (``--mix``, :mod:`offroad_sim.learn.mix`); DAgger
+rounds weigh its hazard entries ``--dagger-hazard-weight`` times more. ``--reward shaped`` trains on
+the stop-shaped reward (:mod:`offroad_sim.learn.reward`); evaluations score the env's scorer. The
+training envs, the demonstrations and the held-out evaluations sense through ``--rig`` (exact
+sensing by default).
+
 RL workers are SubprocVecEnv (spawn) processes. By default each worker segments its own frames
 (:class:`~offroad_sim.envs.segmentation_obs.SegmentationObservation`, ONNX Runtime, one thread);
 ``--segmentation batched`` renders in the workers and segments all frames of a step in the main
@@ -39,6 +46,7 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import save_figure, write_json
 from offroad_sim.learn.features import policy_kwargs
 from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, collect
+from offroad_sim.learn.mix import CASES, STOP_PATIENCE_S, ScenarioMix, random_case
 from offroad_sim.learn.policy import (
     ALGORITHMS,
     MODEL_FILE,
@@ -67,7 +75,7 @@ class TrainConfig:
     algo: str = "ppo"
     perception: str = "default"
     perception_config: str | None = None
-    scenarios: tuple[str, ...] = ("trail_easy", "trail_rough")
+    mix: ScenarioMix | str = "trail_easy,trail_rough"
     seeds: tuple[int, int] = (1000, 1100)
     eval_seeds: tuple[int, int] = (1100, 1103)
     timesteps: int = 100_000
@@ -85,8 +93,23 @@ class TrainConfig:
     resume: bool = False
     progress: bool = True
     command: str = ""
+    reward: str = "env"  # or "shaped" (offroad_sim.learn.reward)
+    shaping: dict[str, float] = field(default_factory=dict)  # StopShaping overrides
+    rig: str = "ideal"
+    stop_patience_s: float = STOP_PATIENCE_S
+    dagger_hazard_weight: float = 1.0
+    eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
 
     def __post_init__(self) -> None:
+        from offroad_sim.learn.reward import REWARDS
+
+        self.mix = ScenarioMix.parse(self.mix)
+        if self.reward not in REWARDS:
+            raise InputError(f"--reward: {self.reward!r} is not allowed; allowed: {', '.join(REWARDS)}")
+        if not self.dagger_hazard_weight > 0:
+            raise InputError(
+                f"--dagger-hazard-weight: expected a number > 0, got {self.dagger_hazard_weight!r}"
+            )
         if self.algo not in ALGORITHMS:
             raise InputError(f"--algo: {self.algo!r} is not allowed; allowed: {', '.join(ALGORITHMS)}")
         a, b = self.seeds
@@ -110,31 +133,27 @@ def _cpu_s() -> float:
 
 
 def make_vec_env(cfg: TrainConfig, batched: bool = True):
-    """SubprocVecEnv (spawn) of ``dict`` envs, env i on scenario i mod len(scenarios), on the training
-    seeds, monitored. ``batched``: the frames of a step are segmented together in the main process
+    """SubprocVecEnv (spawn) of ``dict`` envs, each drawing from the run's mix at every reset
+    (:class:`~offroad_sim.learn.mix.ScenarioMixEnv`) on the training seeds, with the run's reward,
+    monitored. ``batched``: the frames of a step are segmented together in the main process
     (:class:`VecSegmentation`); else each worker segments its own (:class:`SegmentationObservation`)."""
-    import gymnasium as gym
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor
 
-    from offroad_sim.envs import ENV_ID
     from offroad_sim.envs.segmentation_obs import SegmentationObservation, VecSegmentation
+    from offroad_sim.learn.mix import ScenarioMixEnv
+    from offroad_sim.learn.reward import shaped
 
-    def factory(scenario: str):
-        def make():
-            os.environ.update(WORKER_ENV)
-            torch.set_num_threads(1)
-            env = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=cfg.camera_px,
-                           camera_height=cfg.camera_px, world_seeds=cfg.seeds, cached_worlds=8)  # fmt: skip
-            return (
-                env
-                if batched
-                else SegmentationObservation(env, cfg.perception, cfg.spec, cfg.perception_config)
-            )
+    def make():
+        os.environ.update(WORKER_ENV)
+        torch.set_num_threads(1)
+        env = ScenarioMixEnv(cfg.mix, cfg.seeds, cfg.stop_patience_s, camera_width=cfg.camera_px,
+                             camera_height=cfg.camera_px, cached_worlds=8, rig=cfg.rig)  # fmt: skip
+        env = shaped(env, cfg.reward, cfg.shaping)
+        return (
+            env if batched else SegmentationObservation(env, cfg.perception, cfg.spec, cfg.perception_config)
+        )
 
-        return make
-
-    venv = SubprocVecEnv([factory(cfg.scenarios[i % len(cfg.scenarios)]) for i in range(cfg.n_envs)],
-                         start_method="spawn")  # fmt: skip
+    venv = SubprocVecEnv([make] * cfg.n_envs, start_method="spawn")
     venv.seed(cfg.seed)
     segment = len(list(cfg.out.glob("monitor*.csv")))  # a resumed run starts a file of its own
     venv = VecMonitor(
@@ -160,7 +179,11 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "observation": cfg.spec.to_dict(),
         "perception": cfg.perception,
         **({"perception_config": cfg.perception_config} if cfg.perception_config else {}),
-        "scenarios": list(cfg.scenarios),
+        "scenarios": list(cfg.mix.scenarios),
+        "mix": cfg.mix.to_dict(),
+        "reward": cfg.reward,
+        **({"shaping": _shaping(cfg)} if cfg.reward == "shaped" else {}),
+        "rig": cfg.rig,
         "train_seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
         "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
         "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
@@ -170,33 +193,50 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
     }
 
 
+def _shaping(cfg: TrainConfig) -> dict[str, float]:
+    from offroad_sim.learn.reward import StopShaping
+
+    return StopShaping(**cfg.shaping).to_dict()
+
+
 def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
-    """Held-out evaluation in this process: the model drives every scenario on the eval seeds; the
-    summary of :func:`~offroad_sim.rollout.runner.summarize` plus ``goal_rate``."""
+    """Held-out evaluation in this process: the model drives every named scenario of the mix on the
+    eval seeds (``rock_on_trail`` for at most ``eval_max_steps``); the summary of
+    :func:`~offroad_sim.rollout.runner.summarize` plus ``goal_rate``, ``mean_speed_mps`` and
+    ``hazard_collisions`` (collisions on ``rock_on_trail``)."""
     loaded = LoadedPolicy(model, cfg.spec, {}, "training")
     stack = Stack(
         "policy_in_training",
         perception=cfg.perception,
         camera_px=cfg.camera_px,
         perception_config=cfg.perception_config,
-        rig="ideal",  # as the training envs sense
+        rig=cfg.rig,  # as the training envs sense
     )  # what scores record
-    scores = []
-    jobs = [(s, seed) for s in cfg.scenarios for seed in range(*cfg.eval_seeds)]
+    scores, trail, hazard_collisions = [], [], 0
+    jobs = [(s, seed) for s in cfg.mix.scenarios for seed in range(*cfg.eval_seeds)]
     for scenario, seed in tqdm(jobs, desc="held-out eval", unit="episode", disable=not progress, leave=False):
         driver = PolicyDriver(loaded, cfg.perception, perception_config=cfg.perception_config)
-        rec = run_episode(scenario, seed, stack, driver=driver, progress=False)
+        hazard = scenario == "rock_on_trail"
+        rec = run_episode(scenario, seed, stack, driver=driver, progress=False,
+                          max_steps=cfg.eval_max_steps if hazard else None)  # fmt: skip
         scores.append(rec.score)
-    summary = summarize(scores)
+        if hazard:
+            hazard_collisions += int(rec.score["collisions"])
+        else:
+            trail.append(rec.score)
+    summary = summarize(trail or scores)  # goals, speed and phantom brakes on the trails
     summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)
-    summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in scores]))
+    summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in (trail or scores)]))
+    summary["hazard_episodes"] = len(scores) - len(trail)
+    summary["hazard_collisions"] = hazard_collisions
     return summary
 
 
 def _rank(metrics: dict[str, Any]) -> tuple:
-    """Better is: more goals, fewer collisions, fewer phantom brakes per km, more completion."""
-    return (metrics["successes"], -metrics["collisions"], -metrics["phantom_brakes_per_km"],
-            metrics["mean_route_completion"])  # fmt: skip
+    """Better is: fewer collisions with hazards, more goals, fewer collisions, fewer phantom brakes
+    per km, more completion."""
+    return (-metrics.get("hazard_collisions", 0), metrics["successes"], -metrics["collisions"],
+            -metrics["phantom_brakes_per_km"], metrics["mean_route_completion"])  # fmt: skip
 
 
 class _State:
@@ -222,17 +262,16 @@ class _State:
 
 def _imitation(cfg: TrainConfig, model, state: _State) -> None:
     """Demonstrations by the oracle pilot, behaviour cloning, DAgger rounds; writes ``OUT/bc``."""
-    train_seeds = np.arange(*cfg.seeds)
-    rng = np.random.default_rng(cfg.seed)
     rounds = []
     for k in range(cfg.dagger_rounds + 1):
         path = cfg.out / "demos" / f"round_{k}.npz"
         beta = 1.0 if k == 0 else 0.5**k  # the learner drives more each round
-        seeds = rng.choice(train_seeds, size=cfg.bc_episodes, replace=len(train_seeds) < cfg.bc_episodes)
+        mix = cfg.mix if k == 0 else cfg.mix.hazard_weighted(cfg.dagger_hazard_weight)
         if not path.exists():
-            jobs = [{"scenario": cfg.scenarios[i % len(cfg.scenarios)], "seed": int(s), "perception": cfg.perception, "perception_config": cfg.perception_config,
+            jobs = [{**entry, "perception": cfg.perception, "perception_config": cfg.perception_config,
                      "spec": cfg.spec.to_dict(), "learner": None if k == 0 else str(cfg.out / "bc"), "beta": beta,
-                     "camera_px": cfg.camera_px} for i, s in enumerate(seeds)]  # fmt: skip
+                     "camera_px": cfg.camera_px, "rig": cfg.rig, "stop_patience_s": cfg.stop_patience_s}
+                    for entry in demo_entries(mix, cfg.seeds, cfg.bc_episodes, cfg.seed + k)]  # fmt: skip
             demos, scores = collect(jobs, cfg.workers, f"demonstrations round {k} (beta {beta:g})")
             path.parent.mkdir(parents=True, exist_ok=True)
             demos.save(path)
@@ -248,6 +287,19 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
                    f"held-out goals {metrics['successes']}/{metrics['episodes']}, collisions {metrics['collisions']}, "
                    f"phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
     state.save(bc_done=True)
+
+
+def demo_entries(mix: ScenarioMix, seeds: tuple[int, int], n: int, seed: int) -> list[dict[str, Any]]:
+    """``n`` demonstration episodes drawn from ``mix``: ``{"scenario", "seed", "case"}`` (``case``
+    a :func:`~offroad_sim.learn.mix.random_case` for the ``cases`` entry, else None)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        name = mix.draw(rng)
+        world_seed = int(rng.integers(*seeds))
+        case = random_case(rng) if name == CASES else None
+        out.append({"scenario": case["base"] if case else name, "seed": world_seed, "case": case})
+    return out
 
 
 def _callback(cfg: TrainConfig, state: _State, total: int):
@@ -278,6 +330,7 @@ def _callback(cfg: TrainConfig, state: _State, total: int):
             self.last_eval = self.num_timesteps
             metrics = evaluate(self.model, cfg)
             for key in (
+                "hazard_collisions",
                 "goal_rate",
                 "phantom_brakes_per_km",
                 "collisions",
@@ -293,7 +346,7 @@ def _callback(cfg: TrainConfig, state: _State, total: int):
                 state.save(best=record)
                 save_policy(cfg.out / "best", self.model, policy_meta(cfg, state.data, "best", metrics))
             tqdm.write(f"eval at {self.num_timesteps}: goals {metrics['successes']}/{metrics['episodes']}, "
-                       f"collisions {metrics['collisions']}, phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
+                       f"collisions {metrics['collisions']} (hazard worlds {metrics['hazard_collisions']}/{metrics['hazard_episodes']}), phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
 
         def _on_training_end(self) -> None:
             self.bar.close()
@@ -313,7 +366,8 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
             f"--out: {cfg.out} holds a training run; pass --resume to go on or pick a new folder"
         )
     state.save(config={"algo": cfg.algo, "perception": cfg.perception,
-                       **({"perception_config": cfg.perception_config} if cfg.perception_config else {}), "scenarios": list(cfg.scenarios),
+                       **({"perception_config": cfg.perception_config} if cfg.perception_config else {}), "mix": cfg.mix.to_dict(),
+                       "reward": cfg.reward, "rig": cfg.rig,
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
                        "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)

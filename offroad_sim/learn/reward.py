@@ -1,0 +1,88 @@
+"""An opt-in shaped reward for training a policy that stops for hazards (``train-policy --reward shaped``).
+
+The env's documented reward (:mod:`offroad_sim.envs.trail_nav`) pays progress and charges 10 per
+collision. On a trail with a rock that makes a crash cheap: stopping short of the rock earns the same
+progress minus the last metres, and a crash costs less than 10 m of progress are worth over an
+episode. After Roach (Zhang et al. 2021, "End-to-End Urban Driving by Imitating a Reinforcement
+Learning Coach"), :class:`StopShapedReward` adds two terms, from ground truth the observation never sees:
+
+* ``overspeed``: a target speed that falls linearly from ``cruise_mps`` at ``slow_from_m`` ahead of
+  the nearest ground-truth hazard in the straight corridor ahead to 0 at ``stop_at_m``; each step
+  costs ``overspeed_per_mps`` per m/s above it, per second. Without a hazard in ``slow_from_m`` the
+  target is unbounded and the term is 0, so the reward is the env's own. With the default 2 per
+  m/s·s, driving at ``v`` above a target of 0 costs twice the progress it earns.
+* ``collision``: the env's -10 is replaced by ``-collision_penalty`` (50, more than the progress
+  of the whole ramp), and the episode ends (the env's ``terminate_on_collision``).
+
+The env's own terms stay in ``info["reward_info"]``; ``info["env_reward"]`` is their sum,
+``info["shaping"]`` the shaping terms, ``info["target_speed_mps"]`` the target. Evaluations always
+score the env's scorer, never this reward.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+
+from offroad_sim.envs.trail_nav import COLLISION_PENALTY
+
+REWARDS = ("env", "shaped")
+
+
+@dataclass(frozen=True)
+class StopShaping:
+    """The shaped reward's settings (units in the names)."""
+
+    slow_from_m: float = 14.0
+    stop_at_m: float = 2.0
+    cruise_mps: float = 8.0
+    overspeed_per_mps: float = 2.0
+    collision_penalty: float = 50.0
+
+    def target_speed(self, hazard_distance_m: float) -> float:
+        """Target speed [m/s] at ``hazard_distance_m`` from the front bumper (inf: no hazard near)."""
+        if not math.isfinite(hazard_distance_m) or hazard_distance_m > self.slow_from_m:
+            return math.inf
+        ramp = (hazard_distance_m - self.stop_at_m) / (self.slow_from_m - self.stop_at_m)
+        return self.cruise_mps * min(max(ramp, 0.0), 1.0)
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+class StopShapedReward(gym.Wrapper):
+    """The env's reward plus :class:`StopShaping`'s terms (see the module docstring).
+
+    Wraps a TrailNav env (or anything whose ``unwrapped`` is one, such as
+    :class:`~offroad_sim.learn.mix.ScenarioMixEnv`).
+    """
+
+    def __init__(self, env: gym.Env, shaping: StopShaping | None = None) -> None:
+        super().__init__(env)
+        self.shaping = shaping or StopShaping()
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        base = self.env.unwrapped
+        hazard = base.truth.corridor_status(info["x"], info["y"], info["yaw"], info["speed_mps"],
+                                            length_m=self.shaping.slow_from_m)  # fmt: skip
+        target = self.shaping.target_speed(hazard.hazard_distance_m)
+        over = max(0.0, info["speed_mps"] - target) if math.isfinite(target) else 0.0
+        terms = {
+            "overspeed": -self.shaping.overspeed_per_mps * over * base.control_dt,
+            "collision": (COLLISION_PENALTY - self.shaping.collision_penalty) if info["collision"] else 0.0,
+        }
+        info["env_reward"], info["shaping"], info["target_speed_mps"] = float(reward), terms, target
+        return obs, float(reward) + sum(terms.values()), terminated, truncated, info
+
+
+def shaped(env: gym.Env, reward: str, shaping: dict[str, Any] | None = None) -> gym.Env:
+    """``env`` with the named reward: ``env`` (unchanged) or ``shaped``."""
+    if reward not in REWARDS:
+        from offroad_sim.errors import InputError
+
+        raise InputError(f"--reward: {reward!r} is not allowed; allowed: {', '.join(REWARDS)}")
+    return env if reward == "env" else StopShapedReward(env, StopShaping(**(shaping or {})))

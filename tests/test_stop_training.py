@@ -1,0 +1,173 @@
+"""Training a policy that stops: per-reset scenario mixes, the stop-shaped reward, demonstrations on
+hazard worlds."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from offroad_sim.envs.segmentation_obs import ObservationSpec
+from offroad_sim.envs.trail_nav import COLLISION_PENALTY
+from offroad_sim.errors import InputError
+from offroad_sim.learn.imitation import demo_job
+from offroad_sim.learn.mix import CASES, GO_KINDS, STOP_KINDS, ScenarioMix, ScenarioMixEnv, StopWatch
+from offroad_sim.learn.reward import StopShapedReward, StopShaping, shaped
+from offroad_sim.learn.train import demo_entries
+from offroad_sim.world.placement import Placement, case_world
+
+PX = 32
+MIX = "trail_easy=1,rock_on_trail=1,cases=2"
+
+
+def test_mix_parses_weights_and_rejects_bad_entries():
+    mix = ScenarioMix.parse(MIX)
+    assert mix.names == ("trail_easy", "rock_on_trail", CASES)
+    assert mix.scenarios == ("trail_easy", "rock_on_trail")
+    assert np.allclose(mix.probabilities(), [0.25, 0.25, 0.5])
+    assert ScenarioMix.parse("trail_easy,trail_rough").to_dict() == {"trail_easy": 1.0, "trail_rough": 1.0}
+    heavy = mix.hazard_weighted(3.0).to_dict()
+    assert heavy == {"trail_easy": 1.0, "rock_on_trail": 3.0, CASES: 6.0}
+    for bad, word in (("trail_easy=0", "weight"), ("trail_easy=x", "weight"), ("a,,b", "empty"),
+                      ("trail_easy,trail_easy", "twice")):  # fmt: skip
+        with pytest.raises(InputError, match=word):
+            ScenarioMix.parse(bad)
+    with pytest.raises(Exception, match="no_such_scenario"):
+        ScenarioMix.parse("no_such_scenario=1")
+
+
+def test_demonstration_entries_cover_the_mix_deterministically_with_cases_of_both_kinds():
+    mix = ScenarioMix.parse(MIX)
+    a = demo_entries(mix, (20000, 20100), 200, seed=3)
+    assert a == demo_entries(mix, (20000, 20100), 200, seed=3)
+    assert a != demo_entries(mix, (20000, 20100), 200, seed=4)
+    cases = [e["case"] for e in a if e["case"]]
+    assert {e["scenario"] for e in a if not e["case"]} == {"trail_easy", "rock_on_trail"}
+    assert 0.35 < len(cases) / len(a) < 0.65  # weight 2 of 4
+    kinds = Counter(c["place"]["kind"] for c in cases)
+    assert set(kinds) == set(STOP_KINDS) | set(GO_KINDS)
+    assert all(20000 <= e["seed"] < 20100 for e in a)  # never the shipped suite's seeds (1..58)
+    assert all(2.0 <= c["speed_mps"] <= 7.5 and 14.0 <= c["place"]["at_m"] <= 34.0 for c in cases)
+
+
+def test_every_reset_draws_from_the_mix_deterministically_per_seed():
+    def entries(seed: int, n: int = 10) -> list:
+        env = ScenarioMixEnv(MIX, (20000, 20004), camera_width=PX, camera_height=PX, cached_worlds=4)
+        try:
+            out = []
+            for i in range(n):
+                obs, info = env.reset(seed=seed if i == 0 else None)
+                assert set(obs) == {"rgb", "labels", "depth_dm", "state"}
+                assert obs["rgb"].shape == (PX, PX, 3)
+                out.append(
+                    (info["mix_entry"], info["world_seed"], info["case"] and info["case"]["place"]["kind"])
+                )
+                if info["case"]:  # a case starts moving, on a straight trail with its element
+                    assert info["speed_mps"] > 1.0 and env.unwrapped.world.trail.length_m < 100
+            return out
+        finally:
+            env.close()
+
+    first = entries(0)
+    assert first == entries(0)
+    assert {e for e, _, _ in first} == {"trail_easy", "rock_on_trail", CASES}
+    assert first != entries(1)
+
+
+def test_stop_watch_truncates_only_after_standing_still_having_moved():
+    watch = StopWatch(1.0, 0.1)
+    watch.reset(0.0)
+    assert not any(watch.update(0.0) for _ in range(30))  # never moved: waiting at the start is fine
+    watch.update(3.0)
+    hits = [watch.update(0.0) for _ in range(10)]
+    assert hits == [False] * 9 + [True]
+    assert not StopWatch(0.0, 0.1).update(0.0)
+
+
+def test_target_speed_falls_to_zero_at_a_hazard_and_is_unbounded_without_one():
+    s = StopShaping()
+    assert s.target_speed(math.inf) == math.inf
+    assert s.target_speed(s.slow_from_m + 0.1) == math.inf
+    assert s.target_speed(s.slow_from_m) == pytest.approx(s.cruise_mps)
+    assert s.target_speed(s.stop_at_m) == 0.0 and s.target_speed(0.0) == 0.0
+    mid = (s.slow_from_m + s.stop_at_m) / 2
+    assert s.target_speed(mid) == pytest.approx(s.cruise_mps / 2)
+    with pytest.raises(InputError, match="allowed: env, shaped"):
+        shaped(None, "roach")
+
+
+def rock_ahead_env(at_m: float, speed: float):
+    import gymnasium as gym
+
+    import offroad_sim
+
+    env = StopShapedReward(gym.make(offroad_sim.ENV_ID, scenario="trail_easy", obs_type="dict", camera_width=PX,
+                                    camera_height=PX))  # fmt: skip
+    world = case_world("trail_easy", 20001, Placement("rock", at_m=at_m, size_m=0.5))
+    env.reset(seed=20001, options={"world": world, "speed_mps": speed})
+    return env
+
+
+def test_shaped_reward_is_the_env_reward_far_from_a_hazard_and_charges_overspeed_near_one():
+    env = rock_ahead_env(at_m=30.0, speed=5.0)
+    try:
+        far, near = [], []
+        for _ in range(60):
+            _, reward, terminated, truncated, info = env.step(np.array([0.0, 0.4], np.float32))
+            d = env.unwrapped.truth.corridor_status(info["x"], info["y"], info["yaw"], 0.0, length_m=30.0)
+            (far if d.hazard_distance_m > env.shaping.slow_from_m else near).append((reward, info))
+            if terminated or truncated:
+                break
+        assert far and near
+        for reward, info in far:
+            assert math.isinf(info["target_speed_mps"]) and reward == info["env_reward"]
+            assert info["shaping"] == {"overspeed": 0.0, "collision": 0.0}
+        fast = [(r, i) for r, i in near if i["speed_mps"] > i["target_speed_mps"] + 0.5]
+        assert fast, "driving on at 0.4 throttle must exceed the falling target"
+        for reward, info in fast:
+            assert info["shaping"]["overspeed"] < 0 and reward < info["env_reward"]
+    finally:
+        env.close()
+
+
+def test_a_collision_ends_a_shaped_episode_with_the_penalty():
+    env = rock_ahead_env(at_m=8.0, speed=5.0)
+    try:
+        for _ in range(100):
+            _, reward, terminated, _, info = env.step(np.array([0.0, 1.0], np.float32))
+            if terminated:
+                break
+        assert terminated and info["termination"] == "collision"
+        assert info["shaping"]["collision"] == COLLISION_PENALTY - env.shaping.collision_penalty
+        assert reward <= info["env_reward"] - (env.shaping.collision_penalty - COLLISION_PENALTY)
+        assert reward < -env.shaping.collision_penalty + 5.0  # no progress outweighs it
+    finally:
+        env.close()
+
+
+def test_demonstrations_on_a_rock_case_stop_short_of_it():
+    case = {"base": "trail_easy", "place": {"kind": "rock", "at_m": 18.0, "size_m": 0.5}, "speed_mps": 5.0,
+            "sun": None}  # fmt: skip
+    job = {"scenario": "trail_easy", "seed": 20002, "case": case, "perception": "oracle",
+           "spec": ObservationSpec(16, 1).to_dict(), "learner": None, "beta": 1.0, "camera_px": PX,
+           "stop_patience_s": 2.0}  # fmt: skip
+    res = demo_job(job)
+    assert res["score"]["collisions"] == 0
+    assert (res["actions"][:, 1] < -0.5).any()  # the expert brakes hard
+    assert res["obs"]["state"][-1, 0] < 0.3  # and stands still at the end
+    assert len(res["actions"]) < 200  # the stop watch ended it, not the step limit
+
+
+def test_train_policy_rejects_a_bad_mix_before_any_worker_starts(tmp_path, capsys):
+    from offroad_sim.cli import main
+
+    base = ["train-policy", "--perception", "oracle", "--out", str(tmp_path / "run")]
+    assert main([*base, "--mix", "trail_easy=0"]) == 2
+    assert "--mix: trail_easy: weight" in capsys.readouterr().err
+    assert main([*base, "--mix", "trail_easy,nowhere"]) == 2
+    assert "nowhere" in capsys.readouterr().err
+    assert main([*base, "--rig", "no_rig"]) == 2
+    assert "no_rig" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

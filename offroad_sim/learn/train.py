@@ -51,13 +51,11 @@ from offroad_sim.learn.policy import (
     ALGORITHMS,
     MODEL_FILE,
     POLICY_FORMAT,
-    LoadedPolicy,
-    PolicyDriver,
     algorithm_class,
     save_model,
     save_policy,
 )
-from offroad_sim.rollout import Stack, run_episode, summarize
+from offroad_sim.rollout import Stack, run_episode, run_jobs, summarize
 from offroad_sim.rollout.pool import WORKER_ENV
 
 PPO_CONFIG = {"n_steps": 512, "batch_size": 256, "n_epochs": 4, "learning_rate": 1e-4, "gamma": 0.99,
@@ -199,31 +197,41 @@ def _shaping(cfg: TrainConfig) -> dict[str, float]:
     return StopShaping(**cfg.shaping).to_dict()
 
 
+def _eval_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One held-out episode (runs in a pool worker): ``stack`` (with the policy folder), ``scenario``,
+    ``seed``, ``max_steps``; returns the score."""
+    rec = run_episode(job["scenario"], job["seed"], job["stack"], max_steps=job["max_steps"], progress=False)
+    return rec.score
+
+
 def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
-    """Held-out evaluation in this process: the model drives every named scenario of the mix on the
-    eval seeds (``rock_on_trail`` for at most ``eval_max_steps``); the summary of
-    :func:`~offroad_sim.rollout.runner.summarize` plus ``goal_rate``, ``mean_speed_mps`` and
-    ``hazard_collisions`` (collisions on ``rock_on_trail``)."""
-    loaded = LoadedPolicy(model, cfg.spec, {}, "training")
+    """Held-out evaluation in ``cfg.workers`` pool workers: the model (saved to ``OUT/eval_policy``)
+    drives every named scenario of the mix on the eval seeds (``rock_on_trail`` for at most
+    ``eval_max_steps``); the summary of :func:`~offroad_sim.rollout.runner.summarize` on the trails
+    plus ``goal_rate``, ``mean_speed_mps``, ``hazard_episodes`` and ``hazard_collisions`` (on
+    ``rock_on_trail``)."""
+    folder = save_policy(cfg.out / "eval_policy", model, policy_meta(cfg, {}, "eval"))
     stack = Stack(
         "policy_in_training",
         perception=cfg.perception,
         camera_px=cfg.camera_px,
         perception_config=cfg.perception_config,
+        policy=str(folder),
         rig=cfg.rig,  # as the training envs sense
-    )  # what scores record
-    scores, trail, hazard_collisions = [], [], 0
-    jobs = [(s, seed) for s in cfg.mix.scenarios for seed in range(*cfg.eval_seeds)]
-    for scenario, seed in tqdm(jobs, desc="held-out eval", unit="episode", disable=not progress, leave=False):
-        driver = PolicyDriver(loaded, cfg.perception, perception_config=cfg.perception_config)
-        hazard = scenario == "rock_on_trail"
-        rec = run_episode(scenario, seed, stack, driver=driver, progress=False,
-                          max_steps=cfg.eval_max_steps if hazard else None)  # fmt: skip
-        scores.append(rec.score)
-        if hazard:
-            hazard_collisions += int(rec.score["collisions"])
-        else:
-            trail.append(rec.score)
+    )
+    jobs = [{"stack": stack, "scenario": s, "seed": seed,
+             "max_steps": cfg.eval_max_steps if s == "rock_on_trail" else None}
+            for s in cfg.mix.scenarios for seed in range(*cfg.eval_seeds)]  # fmt: skip
+    results: dict[int, dict] = {}
+    for i, res in run_jobs(_eval_job, jobs, workers=cfg.workers, progress=progress, desc="held-out eval"):
+        if "error" in res:
+            raise RuntimeError(f"held-out {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
+        results[i] = res
+    scores = [results[i] for i in range(len(jobs))]
+    trail = [sc for sc, j in zip(scores, jobs, strict=True) if j["scenario"] != "rock_on_trail"]
+    hazard_collisions = sum(
+        int(sc["collisions"]) for sc, j in zip(scores, jobs, strict=True) if j["scenario"] == "rock_on_trail"
+    )
     summary = summarize(trail or scores)  # goals, speed and phantom brakes on the trails
     summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)
     summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in (trail or scores)]))
@@ -279,13 +287,15 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
         rounds.append(Demonstrations.load(path))
         data = Demonstrations.concat(rounds)
         history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress)
-        metrics = evaluate(model, cfg, progress=cfg.progress)
-        bc = {"rounds": k + 1, "pairs": len(data), "history": history, "eval": metrics}
+        last = k == cfg.dagger_rounds  # only the final cloned policy is evaluated (it is what RL starts from)
+        metrics = evaluate(model, cfg, progress=cfg.progress) if last else None
+        bc = {"rounds": k + 1, "pairs": len(data), "history": history, **({"eval": metrics} if last else {})}
         state.save(bc=bc)
         save_policy(cfg.out / "bc", model, policy_meta(cfg, state.data, f"bc_round_{k}", metrics))
-        tqdm.write(f"imitation round {k}: {len(data)} pairs, val action MSE {history[-1]['val_action_mse']:.4f}, "
-                   f"held-out goals {metrics['successes']}/{metrics['episodes']}, collisions {metrics['collisions']}, "
-                   f"phantom/km {metrics['phantom_brakes_per_km']:.2f}")  # fmt: skip
+        tqdm.write(f"imitation round {k}: {len(data)} pairs, val action MSE {history[-1]['val_action_mse']:.4f}"
+                   + (f", held-out goals {metrics['successes']}/{metrics['episodes']}, collisions {metrics['collisions']} "
+                      f"(hazard worlds {metrics['hazard_collisions']}/{metrics['hazard_episodes']}), "
+                      f"phantom/km {metrics['phantom_brakes_per_km']:.2f}" if last else ""))  # fmt: skip
     state.save(bc_done=True)
 
 

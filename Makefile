@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint format bench render clean
+.PHONY: demo test lint format bench render clean check-report
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,12 @@ lint: $(STAMP)
 format: $(STAMP)
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
+
+# Opens a report in headless Chromium (installed by the check when missing): images load, no console
+# errors, a screenshot of the first screen. REPORT=DIR picks another report folder.
+REPORT ?= docs/campaign_default_rig
+check-report: $(STAMP)
+	$(PY) tools/check_report.py $(REPORT) --screenshot out/report_first_screen.png
 
 bench: $(STAMP)
 	$(VENV)/bin/offroad-sim bench --out out/bench.json

@@ -108,13 +108,14 @@ def _tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str
         cmp_rows.append([f"{c['stack']} vs {c['baseline']}", c["scenario"],
                          f"{_fmt(rr['ratio'])} ({_ci(rr['lo'], rr['hi'])})", _fmt(rr["p_value"], 3),
                          f"{_fmt(gd['difference'])} ({_ci(gd['lo'], gd['hi'])})", _fmt(gd["p_value"], 3)])  # fmt: skip
-    return [
+    tables = [
         ("Per stack and scenario (95 % intervals: Wilson for goals, exact Poisson for phantom brakes per km)",
          ["stack", "scenario", "episodes", "goals (rate, CI)", "route", "km", "phantom brakes: per km (CI)",
           "causes", "justified", "bursts", "collisions", "missed", "shield brakes", "speed m/s"], per),
         ("Stack against the first stack (phantom brakes: rate ratio, exact conditional test; goals: difference, score test)",
          ["stacks", "scenario", "phantom rate ratio (CI)", "p", "goal rate difference (CI)", "p"], cmp_rows),
     ]  # fmt: skip
+    return [t for t in tables if t[2]]  # a one-stack run has nothing to compare: no empty table
 
 
 def _plots(

@@ -38,7 +38,9 @@ def test_a_broken_image_and_a_script_error_fail_the_check(tool, tmp_path):
     bad = tmp_path / "bad"
     shutil.copytree(REPORT, bad)
     page = bad / "report.html"
-    page.write_text(page.read_text().replace("</body>", "<img src='missing.png'><script>nope()</script></body>"))
+    page.write_text(
+        page.read_text().replace("</body>", "<img src='missing.png'><script>nope()</script></body>")
+    )
     res = tool.check(bad)
     assert len(res["broken"]) == 1 and "missing.png" in res["broken"][0]
     assert any("nope is not defined" in m for m in res["console"])

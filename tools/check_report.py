@@ -39,10 +39,14 @@ def browser() -> str:
         if found:
             return found
     if os.geteuid() != 0:
-        raise SystemExit("check_report: chromium is not installed and installing it needs root (apt-get install chromium)")
+        raise SystemExit(
+            "check_report: chromium is not installed and installing it needs root (apt-get install chromium)"
+        )
     print("installing Debian's chromium (apt-get install chromium) ...", file=sys.stderr)
     env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-    subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], check=True, env=env, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        ["apt-get", "install", "-y", "-q", "chromium"], check=True, env=env, stdout=subprocess.DEVNULL
+    )
     return shutil.which("chromium") or "chromium"
 
 
@@ -75,7 +79,9 @@ def check(report_dir: Path, screenshot: Path | None = None, timeout_s: float = 1
         else:
             console.append(m.group(1))
     if result is None:
-        raise RuntimeError(f"chromium did not finish loading {page} (exit {done.returncode}): {done.stderr[-800:]}")
+        raise RuntimeError(
+            f"chromium did not finish loading {page} (exit {done.returncode}): {done.stderr[-800:]}"
+        )
     if screenshot is not None and shot.exists():
         screenshot.parent.mkdir(parents=True, exist_ok=True)
         tmp_png = screenshot.with_suffix(".tmp.png")

@@ -369,3 +369,49 @@ def test_without_confidence_the_gate_lets_every_hazard_pixel_count_and_the_obser
     builder = PolicyObservation(ObservationSpec(size_px=16, frames=1, confidence=True), labels.shape)
     obs = builder.reset(Segmentation(labels=labels), np.zeros(8, np.float32))
     assert (obs["confidence"] == 255).all()
+
+
+class RandomNet(nn.Module):
+    """A small conv net with seeded random weights: outputs with ties and near-ties everywhere."""
+
+    def __init__(self, classes: int, out: str = "logits", nhwc_out: bool = False):
+        super().__init__()
+        torch.manual_seed(0)
+        self.conv = nn.Sequential(
+            nn.Conv2d(3, 8, 3, padding=1), nn.ReLU(), nn.Conv2d(8, classes, 3, padding=1)
+        )
+        self.out, self.nhwc_out = out, nhwc_out
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.conv(x / 255.0)
+        y = torch.softmax(y, dim=1) if self.out == "probabilities" else y
+        return y.permute(0, 2, 3, 1) if self.nhwc_out else y
+
+
+@pytest.mark.parametrize(
+    ("out", "nhwc_out", "classes", "opset"),
+    [("logits", False, "rugd", 17), ("probabilities", True, "rugd", 18), ("logits", False, "ycor", 18)],
+)
+def test_the_class_map_in_the_onnx_graph_gives_what_the_numpy_path_gives(
+    tmp_path, out, nhwc_out, classes, opset
+):
+    n = 25 if classes == "rugd" else 8
+    folder = tmp_path / "m"
+    folder.mkdir()
+    path = folder / "model.onnx"
+    example = torch.zeros(1, 3, SIZE, SIZE)
+    torch.onnx.export(RandomNet(n, out, nhwc_out), example, path, input_names=["image"], output_names=["out"],
+                      opset_version=opset, dynamo=False)  # fmt: skip
+    config = raw_config(classes, kind=out, layout="nhwc" if nhwc_out else "nchw")
+    (folder / "perception.yaml").write_text(yaml.safe_dump(config))
+    seg = FileSegmenter(path, config_for(path, None))
+    assert seg._head is not None  # the appended graph is what runs
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        frame = rng.integers(0, 256, (48, 40, 3), dtype=np.uint8)  # resized to the model and back
+        fast = seg.predict(frame)
+        slow = seg.config.segmentation(seg._run(seg.config.model_input(frame)), frame.shape[:2], check=False)
+        assert fast.labels.shape == (48, 40) and fast.labels.dtype == np.uint8
+        assert np.mean(fast.labels == slow.labels) > 0.999  # float32 near-ties may flip a pixel
+        np.testing.assert_allclose(fast.confidence, slow.confidence, atol=1e-5)
+        np.testing.assert_allclose(fast.probabilities, slow.probabilities, atol=1e-5)

@@ -422,12 +422,18 @@ class FileSegmenter:
             raise PerceptionError(f"{path}: unknown model file type; expected {', '.join(MODEL_SUFFIXES)}")
         self.name = config.name
         threads = threads or torch.get_num_threads()
+        self._head = None  # ONNX logits/probabilities: the graph with the class-map head appended
+        self._build_head = None
         self._run = self._onnx(threads) if self.runtime == "onnx" else self._torchscript(threads)
         probe_hw = config.size or (64, 64)
         probe = np.random.default_rng(0).integers(0, 256, (*probe_hw, 3), dtype=np.uint8)
         self._check_values = True
         self.predict(probe)  # the values are checked on this frame; shapes on every one
         self._check_values = False
+        if self._build_head is not None:
+            build, input_name = self._build_head
+            head = build()
+            self._head = lambda x: head.run(list(HEAD_OUTPUTS), {input_name: x})
 
     def _onnx(self, threads: int):
         import onnxruntime as ort
@@ -452,6 +458,8 @@ class FileSegmenter:
             raise PerceptionError(
                 f"{self.config.source}: output.name: the model has no output {want!r}; it has {', '.join(names)}"
             )
+        if self.config.output_kind != "labels":  # built once the probe frame has checked the output
+            self._build_head = lambda: _head_session(self.path, want, self.config, options), inp.name
         return lambda x: session.run([want], {inp.name: x})[0]
 
     def _check_input_shape(self, shape: list, type_name: str) -> None:
@@ -512,6 +520,12 @@ class FileSegmenter:
         """Segments an (H, W, 3) uint8 RGB frame into YCOR labels (and probabilities)."""
         x = self.config.model_input(np.asarray(rgb))
         try:
+            if self._head is not None and not self._check_values:  # the class map runs in the graph
+                best, confidence, ycor = self._head(x)
+                labels = np.where(best[0] == NUM_CLASSES, UNKNOWN, best[0]).astype(np.uint8)
+                hw = rgb.shape[:2]
+                return MappedSegmentation(_resize_nearest(labels, hw), _resize_nearest(ycor[0], hw),
+                                          _resize_nearest(confidence[0], hw))  # fmt: skip
             out = self._run(x)
         except PerceptionError:
             raise
@@ -521,6 +535,66 @@ class FileSegmenter:
                 f"({self.config.source}: input): {type(exc).__name__}: {str(exc)[:300]}"
             ) from None
         return self.config.segmentation(out, rgb.shape[:2], check=self._check_values)
+
+
+HEAD_OUTPUTS = ("offroad_best", "offroad_confidence", "offroad_ycor")
+
+
+def _head_session(path: Path, output: str, config: PerceptionConfig, session_options):
+    """An ONNX Runtime session of the user's graph with the class map appended after ``output``:
+    (softmax of logits,) sum of the mapped classes' probabilities, arg-max and max, so that a frame
+    costs one ``run`` as with the shipped model's graph. Outputs :data:`HEAD_OUTPUTS`: the (1, h, w)
+    best index (``NUM_CLASSES``: ignore), its summed probability, and the (1, h, w, 8) YCOR
+    probabilities; ``output`` stays an output (the first frame's value checks read it)."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import TensorProto, helper, numpy_helper
+
+    model = onnx.load(str(path))
+    opset = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), 13)
+    cmap = config.classes
+    matrix = np.concatenate([cmap.matrix, (cmap.lut[: cmap.num_classes] == UNKNOWN)[:, None]], axis=1)
+    g = model.graph
+    if not cmap.is_identity:
+        g.initializer.append(numpy_helper.from_array(matrix.astype(np.float32), "offroad_class_map"))
+    nodes, x = [], output
+    if config.output_layout == "nchw":
+        nodes.append(helper.make_node("Transpose", [x], ["offroad_nhwc"], perm=[0, 2, 3, 1]))
+        x = "offroad_nhwc"
+    if config.output_kind == "logits":
+        nodes.append(helper.make_node("Softmax", [x], ["offroad_probs"], axis=-1))
+        x = "offroad_probs"
+    if cmap.is_identity:  # YCOR classes already: no sums, nothing to ignore
+        summed = x
+        nodes.append(helper.make_node("Identity", [x], ["offroad_ycor"]))
+    else:
+        summed = "offroad_summed"
+        nodes.append(helper.make_node("MatMul", [x, "offroad_class_map"], [summed]))
+        for name, value in (("offroad_starts", [0]), ("offroad_ends", [NUM_CLASSES]), ("offroad_axes", [-1])):
+            g.initializer.append(numpy_helper.from_array(np.array(value, np.int64), name))
+        nodes.append(helper.make_node("Slice", [summed, "offroad_starts", "offroad_ends", "offroad_axes"],
+                                      ["offroad_ycor"]))  # fmt: skip
+    nodes.append(helper.make_node("ArgMax", [summed], ["offroad_best"], axis=-1, keepdims=0))
+    if opset >= 18:  # ReduceMax takes its axes as an input from opset 18 on
+        g.initializer.append(numpy_helper.from_array(np.array([-1], np.int64), "offroad_last_axis"))
+        nodes.append(
+            helper.make_node("ReduceMax", [summed, "offroad_last_axis"], ["offroad_confidence"], keepdims=0)
+        )
+    else:
+        nodes.append(helper.make_node("ReduceMax", [summed], ["offroad_confidence"], axes=[-1], keepdims=0))
+    g.node.extend(nodes)
+    g.output.extend([helper.make_tensor_value_info("offroad_best", TensorProto.INT64, None),
+                     helper.make_tensor_value_info("offroad_confidence", TensorProto.FLOAT, None),
+                     helper.make_tensor_value_info("offroad_ycor", TensorProto.FLOAT, None)])  # fmt: skip
+    try:
+        return ort.InferenceSession(
+            model.SerializeToString(), session_options, providers=["CPUExecutionProvider"]
+        )
+    except Exception as exc:
+        raise PerceptionError(
+            f"{path}: the class-map head cannot follow output {output!r} ({type(exc).__name__}: {exc}); "
+            f"check output.layout and output.kind in {config.source}"
+        ) from None
 
 
 class EntryPointSegmenter:

@@ -29,3 +29,41 @@ def test_readme_is_short_and_names_no_process_steps():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     assert len(text.splitlines()) <= README_MAX_LINES
     assert PROCESS_WORDS.search(text) is None, PROCESS_WORDS.search(text).group(0)
+
+
+def test_every_result_table_matches_the_summary_it_names():
+    from offroad_sim.eval.report.tables import default_files, update
+
+    res = update(default_files(ROOT), check=True)
+    assert res["blocks"] >= 4
+    assert res["drifted"] == [], f"run `offroad-sim tables` and commit: {res['drifted']}"
+
+
+def test_a_table_that_differs_from_its_summary_is_caught_and_regenerated(tmp_path):
+    import json
+    import shutil
+
+    from offroad_sim.cli import main
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    shutil.copytree(ROOT / "docs" / "campaign_default_rig", tmp_path / "run")
+    page = tmp_path / "page.md"
+    page.write_text(
+        "intro\n\n<!-- results: run/summary.json scenarios=trail_rough -->\n<!-- /results -->\ntail\n"
+    )
+    assert update([page])["drifted"] == [str(page)]  # written
+    text = page.read_text()
+    assert "rig `zed2i`" in text and "world seeds 14000-14059" in text and "| default | trail_rough |" in text
+    assert text.startswith("intro\n") and text.endswith("<!-- /results -->\ntail\n")
+    assert update([page], check=True)["drifted"] == []
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    next(g for g in summary["groups"] if g["scenario"] == "trail_rough")["collisions"] = 7
+    (tmp_path / "run" / "summary.json").write_text(json.dumps(summary))
+    assert main(["tables", "--check", str(page)]) == 1  # drift: the page says 0
+    assert page.read_text() == text  # --check changes nothing
+    assert main(["tables", str(page)]) == 0 and "| 7 |" in page.read_text()
+    page.write_text("<!-- results: run/summary.json stacks=nobody -->\n<!-- /results -->\n")
+    with pytest.raises(InputError, match="nobody"):
+        update([page])
+    assert main(["tables", str(page)]) == 2

@@ -10,7 +10,14 @@ import sys
 from collections.abc import Callable, Sequence
 
 from offroad_sim.cli.args import _camera_px, _latency, _non_negative_int, _positive_int
-from offroad_sim.cli.driving import _cmd_drive, _cmd_evaluate, _cmd_regress, _cmd_report, _cmd_train_policy
+from offroad_sim.cli.driving import (
+    _cmd_drive,
+    _cmd_evaluate,
+    _cmd_regress,
+    _cmd_report,
+    _cmd_tables,
+    _cmd_train_policy,
+)
 from offroad_sim.cli.perception import (
     _cmd_dataset,
     _cmd_eval_seg,
@@ -177,6 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", help="the run folder of `evaluate --campaign`")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser(
+        "tables", help="regenerate the result tables in Markdown files from the summary.json each names"
+    )
+    p.add_argument(
+        "files", nargs="*", help="Markdown files (default: README.md, docs/**/*.md, policies/*/*.md)"
+    )
+    p.add_argument("--check", action="store_true", help="change nothing; exit 1 if a table differs")
+    p.set_defaults(func=_cmd_tables)
 
     p = sub.add_parser(
         "dataset", help="record a segmentation dataset (YCOR or RUGD layout) with the oracle pilot"

@@ -129,6 +129,21 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tables(args: argparse.Namespace) -> int:
+    from offroad_sim.eval.report.tables import default_files, update
+
+    files = [Path(f) for f in args.files] or default_files(Path.cwd())
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise InputError(f"tables: {missing[0]} does not exist")
+    res = update(files, check=args.check)
+    verb = "differ from their summaries" if args.check else "regenerated"
+    print(f"{res['blocks']} result tables in {res['files']} files; {len(res['drifted'])} files {verb}")
+    for f in res["drifted"]:
+        print(f"  {f}")
+    return 1 if args.check and res["drifted"] else 0
+
+
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from offroad_sim.envs.segmentation_obs import ObservationSpec
     from offroad_sim.learn.train import TrainConfig, train_policy

@@ -48,6 +48,27 @@ def _group(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def provenance(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """What a table from this run must say: per stack its key and rig, per scenario its world seeds
+    (first, last + 1, count), the package versions, and the date the newest episode was written."""
+    import datetime
+
+    stacks: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        stacks.setdefault(r["stack"], {"stack_key": r["stack_key"], "rig": r.get("rig") or "ideal"})
+    seeds: dict[str, list[int]] = {}
+    for r in rows:
+        seeds.setdefault(r["scenario"], []).append(int(r["seed"]))
+    files = [p for p in [run_dir / "episodes.parquet", *run_dir.glob("shards/*")] if p.is_file()]
+    newest = max((p.stat().st_mtime for p in files), default=None)
+    return {
+        "stacks": stacks,
+        "seeds": {k: [min(v), max(v) + 1, len(set(v))] for k, v in seeds.items()},
+        "package_versions": sorted({r["package_version"] for r in rows if r.get("package_version")}),
+        "measured": datetime.date.fromtimestamp(newest).isoformat() if newest else None,
+    }
+
+
 def summarize_run(rows: list[dict[str, Any]], stack_order: list[str] | None = None) -> dict[str, Any]:
     """Per (stack, scenario) and per stack over all scenarios; every stack against the first."""
     stacks = stack_order or list(dict.fromkeys(r["stack"] for r in rows))
@@ -204,7 +225,8 @@ def build_report(run_dir: str | Path, out_dir: str | Path) -> dict[str, Any]:
     else:
         meta = {}
     order = [s for s in (order or []) if any(r["stack"] == s for r in rows)] or None
-    summary = {"campaign": meta.get("campaign"), "run_dir": str(run_dir), **summarize_run(rows, order)}
+    summary = {"campaign": meta.get("campaign"), "run_dir": str(run_dir), "provenance": provenance(run_dir, rows),
+               **summarize_run(rows, order)}  # fmt: skip
     figs = _plots(summary, rows, evs)
     images = {}
     for name, fig in figs.items():

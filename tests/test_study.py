@@ -84,3 +84,47 @@ def test_study_end_to_end_on_three_epochs(run_with_epochs):
     assert (root / "out" / "campaign" / "episodes.parquet").is_file()
     again = study_closed_loop(ckpts, root / "data", root / "out", **kw)  # resumes: nothing new to drive
     assert again["checkpoints"] == json.loads(json.dumps(doc["checkpoints"]))
+
+
+ALL_TRAIL = """
+import numpy as np
+from offroad_sim.perception.runtime.segmenter import Segmentation
+
+
+class AllTrail:
+    name = "all_trail"
+
+    def predict(self, rgb):
+        return Segmentation(labels=np.full(rgb.shape[:2], 2, np.uint8))  # smooth_trail everywhere
+
+
+def factory():
+    return AllTrail()
+"""
+
+
+def test_any_perception_source_is_scored_offline_and_joins_the_study(run_with_epochs, tmp_path, monkeypatch):
+    from offroad_sim.classes import CLASS_NAMES
+    from offroad_sim.perception.metrics.evaluate import evaluate_perception
+
+    (tmp_path / "all_trail_seg.py").write_text(ALL_TRAIL)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    data = run_with_epochs / "data"
+    oracle = evaluate_perception("oracle", data, tmp_path / "oracle", progress=False)
+    assert oracle["miou"] == pytest.approx(1.0) and oracle["pixel_accuracy"] == pytest.approx(1.0)
+    assert oracle["ece"] is None  # labels only: no probabilities, no calibration
+    flat = evaluate_perception("all_trail_seg:factory", data, tmp_path / "flat", progress=False)
+    assert CLASS_NAMES[2] == "smooth_trail" and flat["per_class"]["smooth_trail"][
+        "accuracy"
+    ] == pytest.approx(1.0)
+    assert 0.0 < flat["pixel_accuracy"] < 1.0 and flat["miou"] < 0.5
+    assert (tmp_path / "flat" / "metrics.json").is_file() and (tmp_path / "flat" / "confusion.png").is_file()
+    ckpts = checkpoints_of(["all_trail_seg:factory"], [str(run_with_epochs / "run")])
+    assert ckpts[0] == ("factory", "all_trail_seg:factory") and len(ckpts) == 4
+    kw = dict(scenarios=("trail_easy",), seeds=(0, 1), workers=1, max_steps=4, reps=50, progress=False)
+    doc = study_closed_loop(ckpts, data, tmp_path / "study", **kw)
+    row = doc["checkpoints"][0]
+    assert row["name"] == "factory" and row["episodes"] == 1
+    assert row["offline"]["miou"] == pytest.approx(flat["miou"])
+    with pytest.raises(InputError, match="nowhere"):
+        checkpoints_of(["nowhere/x.onnx"], [])

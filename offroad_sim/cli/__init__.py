@@ -303,7 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps-per-epoch", type=_positive_int, default=None, help="same budget for every run")
     p.add_argument("--threads", type=_positive_int, default=2)
     p.add_argument(
-        "--checkpoints", default=None, help="closed-loop: comma-separated checkpoint folders or default"
+        "--checkpoints",
+        default=None,
+        help="closed-loop: comma-separated segmenters: default, checkpoint folders, FILE.onnx/.pt or package.module:factory",
     )
     p.add_argument(
         "--train-run",

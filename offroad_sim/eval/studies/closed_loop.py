@@ -31,21 +31,29 @@ BOOTSTRAP_REPS = 2000
 
 
 def checkpoints_of(items: list[str], train_runs: list[str]) -> list[tuple[str, str]]:
-    """(name, folder) of each checkpoint: ``default``, folders, and every ``epochs/epoch_*`` of the
-    training runs, in order.
+    """(name, source) of each segmenter compared: ``default``, checkpoint folders, model files
+    (``.onnx``, TorchScript) and ``package.module:factory`` entry points, then every
+    ``epochs/epoch_*`` of the training runs, in order.
 
     Raises:
         InputError: a folder without ``model.json``, a run without kept epochs, fewer than 3 in all,
             or a name used twice.
     """
+    from offroad_sim.perception.runtime.resolve import perception_kind
+
     out: list[tuple[str, str]] = []
     for item in items:
         if item == "default":
             out.append(("default", "default"))
             continue
-        if not (Path(item) / "model.json").is_file():
+        kind = perception_kind(item)  # an InputError names a bad value
+        if kind == "checkpoint" and not (Path(item) / "model.json").is_file():
             raise InputError(f"--checkpoints: {item} is not a checkpoint folder (no model.json)")
-        out.append((Path(item).name, str(item)))
+        if kind == "entry_point":
+            name = item.partition(":")[2]  # package.module:factory -> factory
+        else:
+            name = Path(item).stem if kind == "file" else Path(item).name
+        out.append((name, str(item)))
     for run in train_runs:
         epochs = sorted((Path(run) / "epochs").glob("epoch_*"))
         if not epochs:
@@ -65,9 +73,13 @@ def checkpoints_of(items: list[str], train_runs: list[str]) -> list[tuple[str, s
 
 
 def _offline_job(job: dict[str, Any]) -> dict[str, Any]:
-    from offroad_sim.perception.metrics.evaluate import evaluate_segmenter
+    from offroad_sim.perception.metrics.evaluate import evaluate_perception, evaluate_segmenter
+    from offroad_sim.perception.runtime.resolve import perception_kind
 
-    m = evaluate_segmenter(job["path"], job["data"], job["out"], split=job["split"], progress=False)
+    if perception_kind(job["path"]) in ("default", "checkpoint"):
+        m = evaluate_segmenter(job["path"], job["data"], job["out"], split=job["split"], progress=False)
+    else:  # a model file or an entry point: scored through its Segmentation (no temperature fit)
+        m = evaluate_perception(job["path"], job["data"], job["out"], split=job["split"], progress=False)
     return {"metrics_file": str(Path(job["out"]) / "metrics.json"), "miou": m["miou"]}
 
 

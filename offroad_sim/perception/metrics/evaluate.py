@@ -272,3 +272,75 @@ def evaluate_segmenter(
     result["figures"] = figures
     path = write_json(out / METRICS_FILE, result)
     return json.loads(path.read_text())
+
+
+def evaluate_perception(
+    perception: str,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    split: str = "test",
+    *,
+    perception_config: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Scores any ``--perception`` value (a model file, an entry point, ``oracle``, a checkpoint) on
+    ``<data_dir>/<split>`` in YCOR classes, through its :class:`Segmentation`, and writes
+    ``metrics.json`` (and the confusion figure) to ``out_dir``.
+
+    What :func:`evaluate_segmenter` gives for a checkpoint, minus what needs the network's own
+    logits: no temperature fit (``temperature`` None). Pixels the model maps to ``ignore`` (label
+    ``UNKNOWN``) count as misses of their true class. ECE and the path-confidence share come from the
+    YCOR probabilities, and are None for a model that gives labels only.
+    """
+    from offroad_sim.classes import CLASS_NAMES, NUM_CLASSES, TRAIL_CLASSES
+    from offroad_sim.perception.data.class_maps import UNKNOWN
+    from offroad_sim.perception.runtime.resolve import make_segmenter
+
+    current: dict[str, np.ndarray] = {}
+    segmenter = make_segmenter(perception, lambda: current["labels"], perception_config)
+    out = Path(out_dir)
+    test = load_split(data_dir, split)
+    cm = np.zeros((NUM_CLASSES + 1, NUM_CLASSES + 1), dtype=np.int64)  # the last column: ignore
+    bins, shares = [], []
+    for rgb, lab in tqdm(zip(test.images, test.labels, strict=True), total=len(test), desc=f"{split} frames",
+                         disable=not progress):  # fmt: skip
+        current["labels"] = lab
+        seg = segmenter.predict(rgb)
+        pred = np.where(seg.labels == UNKNOWN, NUM_CLASSES, seg.labels).astype(np.int64)
+        cm += confusion_matrix(lab, pred, NUM_CLASSES + 1, IGNORE_INDEX)
+        if seg.probabilities is not None:
+            probs = np.moveaxis(np.asarray(seg.probabilities, np.float32), -1, 0)[None]
+            bins.append(reliability_bins(probs, lab[None], ignore_index=IGNORE_INDEX))
+            shares.append(path_confidence_share(np.asarray(seg.confidence), lab, TRAIL_CLASSES))
+    iou = np.full(NUM_CLASSES, math.nan)
+    per_class = {}
+    for c, name in enumerate(CLASS_NAMES):
+        tp, gt, pr = cm[c, c], cm[c, :].sum(), cm[:, c].sum()
+        union = gt + pr - tp
+        iou[c] = tp / union if union else math.nan
+        per_class[name] = {"accuracy": float(tp / gt) if gt else None, "iou": None if math.isnan(iou[c]) else float(iou[c]),
+                           "f1": float(2 * tp / (gt + pr)) if gt + pr else None}  # fmt: skip
+    labelled = int(cm[:NUM_CLASSES].sum())
+    path = summarize_path_confidence(shares) if shares else None
+    result: dict[str, Any] = {
+        "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else None,
+        "per_class": per_class,
+        "confusion": cm.tolist(),
+        "pixel_accuracy": float(np.trace(cm[:NUM_CLASSES, :NUM_CLASSES]) / labelled) if labelled else None,
+        "ignored_share": float(cm[:NUM_CLASSES, NUM_CLASSES].sum() / labelled) if labelled else None,
+        "ece": _pool_bins(bins).ece if bins else None,
+        "temperature": None,
+        "path_confidence_above_99_7": path.to_dict() if path else {"median": None},
+        "class_set": "ycor8",
+        "classes": list(CLASS_NAMES),
+        "split": split,
+        "num_images": len(test),
+        "labelled_pixels": labelled,
+        "perception": perception,
+        "segmenter": getattr(segmenter, "name", type(segmenter).__name__),
+    }
+    result["figures"] = {
+        "confusion": plot_confusion_matrix(cm, [*CLASS_NAMES, "ignored"], out / "confusion.png").name
+    }
+    path_json = write_json(out / METRICS_FILE, result)
+    return json.loads(path_json.read_text())

@@ -10,7 +10,8 @@ Layout of ``OUT``::
     model.zip, policy.json   the final policy (a policy folder)
     evals.jsonl              every held-out evaluation (goal rate, phantom brakes per km, collisions)
     train_state.json         progress, wall and CPU time, the command
-    monitor*.csv, tb/        VecMonitor episodes (a file per resumed segment) and TensorBoard logs
+    monitor*.csv, tb/        VecMonitor episodes (monitor.csv, then monitor_K.monitor.csv per resumed
+                             segment) and TensorBoard logs
     curves.png               training curves
 
 Every reset of every RL worker and every demonstration draws its scenario (or a braking-style case
@@ -155,7 +156,7 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
     venv.seed(cfg.seed)
     segment = len(list(cfg.out.glob("monitor*.csv")))  # a resumed run starts a file of its own
     venv = VecMonitor(
-        venv, filename=str(cfg.out / ("monitor.csv" if segment == 0 else f"monitor_{segment}.csv"))
+        venv, filename=str(cfg.out / ("monitor.csv" if segment == 0 else f"monitor_{segment}.monitor.csv"))
     )
     return VecSegmentation(venv, cfg.perception, cfg.spec, cfg.perception_config) if batched else venv
 

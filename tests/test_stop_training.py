@@ -171,3 +171,14 @@ def test_train_policy_rejects_a_bad_mix_before_any_worker_starts(tmp_path, capsy
     assert main([*base, "--rig", "no_rig"]) == 2
     assert "no_rig" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_the_path_hazard_distance_follows_the_trail_to_the_element():
+    from offroad_sim.learn.reward import path_hazard_distance
+
+    rock = case_world("trail_easy", 20003, Placement("rock", at_m=16.0, size_m=0.5))
+    x, y = rock.start.x, rock.start.y
+    assert 15.0 <= path_hazard_distance(rock, x, y, 30.0) <= 16.6  # the rock's near edge, 16 m ahead
+    assert math.isinf(path_hazard_distance(rock, x, y, 12.0))  # beyond the look-ahead
+    shadow = case_world("trail_easy", 20003, Placement("shadow", at_m=16.0, width_m=2.0))
+    assert math.isinf(path_hazard_distance(shadow, shadow.start.x, shadow.start.y, 30.0))  # flat: no hazard

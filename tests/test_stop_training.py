@@ -182,3 +182,27 @@ def test_the_path_hazard_distance_follows_the_trail_to_the_element():
     assert math.isinf(path_hazard_distance(rock, x, y, 12.0))  # beyond the look-ahead
     shadow = case_world("trail_easy", 20003, Placement("shadow", at_m=16.0, width_m=2.0))
     assert math.isinf(path_hazard_distance(shadow, shadow.start.x, shadow.start.y, 30.0))  # flat: no hazard
+
+
+def test_a_frozen_actor_keeps_the_policy_while_the_critic_learns():
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+
+    import offroad_sim
+    from offroad_sim.envs.segmentation_obs import SegmentationObservation
+    from offroad_sim.learn.train import frozen_actor
+
+    env = SegmentationObservation(gym.make(offroad_sim.ENV_ID, obs_type="dict", camera_width=PX, camera_height=PX,
+                                           world_seeds=(0, 2)), "oracle", ObservationSpec(16, 1))  # fmt: skip
+    model = PPO("MultiInputPolicy", env, policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32, batch_size=32,
+                n_epochs=2, seed=0, device="cpu")  # fmt: skip
+    before = {n: p.detach().clone() for n, p in model.policy.named_parameters()}
+    with frozen_actor(model):
+        model.learn(32)
+    after = dict(model.policy.named_parameters())
+    critic = [n for n in before if n.startswith(("value_net", "mlp_extractor.value_net"))]
+    assert critic and all(not torch.equal(before[n], after[n]) for n in critic)
+    assert all(torch.equal(before[n], after[n]) for n in before if n not in critic)
+    assert all(p.requires_grad for p in model.policy.parameters())  # unfrozen again
+    env.close()

@@ -388,6 +388,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="DAgger rounds weigh the mix's hazard entries (rock_on_trail, cases) this many times more",
     )  # fmt: skip
     p.add_argument(
+        "--critic-warmup-steps", type=_non_negative_int, default=0,
+        help="PPO: RL env steps with the actor frozen while the value head learns the training reward",
+    )  # fmt: skip
+    p.add_argument(
         "--stop-patience-s", type=float, default=4.0,
         help="end a training episode after standing still this long [s] (0: never)",
     )  # fmt: skip

@@ -161,6 +161,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         out=Path(args.out), algo=args.algo, perception=args.perception,
         perception_config=args.perception_config, mix=mix, reward=args.reward, rig=args.rig,
         dagger_hazard_weight=args.dagger_hazard_weight, stop_patience_s=args.stop_patience_s,
+        critic_warmup_steps=args.critic_warmup_steps,
         seeds=(seeds.start, seeds.stop), eval_seeds=(evals.start, evals.stop), timesteps=args.timesteps,
         n_envs=args.n_envs, bc_episodes=args.bc_episodes, dagger_rounds=args.dagger_rounds,
         bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,

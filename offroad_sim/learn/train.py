@@ -30,6 +30,7 @@ is faster: ``offroad-sim bench`` measures both (``docs/performance.md``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -98,6 +99,7 @@ class TrainConfig:
     stop_patience_s: float = STOP_PATIENCE_S
     dagger_hazard_weight: float = 1.0
     eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
+    critic_warmup_steps: int = 0  # PPO: RL steps with the actor frozen, the value head learning alone
 
     def __post_init__(self) -> None:
         from offroad_sim.learn.reward import REWARDS
@@ -366,6 +368,26 @@ def _callback(cfg: TrainConfig, state: _State, total: int):
     return Periodic()
 
 
+@contextlib.contextmanager
+def frozen_actor(model):
+    """PPO with only the value function learning: the features extractor, the actor's layers and
+    the action noise get no gradient (Adam skips them), so the cloned behaviour is kept while the
+    critic, fitted to the demonstrations' env returns, learns the returns of the training reward.
+    Without it the first updates, driven by a critic that does not know the shaped reward, undid
+    the clone's stops for rocks within 30,000 steps."""
+    policy = model.policy
+    actor = [
+        p for n, p in policy.named_parameters() if not n.startswith(("value_net", "mlp_extractor.value_net"))
+    ]
+    for p in actor:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in actor:
+            p.requires_grad_(True)
+
+
 def train_policy(cfg: TrainConfig) -> dict[str, Any]:
     """Runs (or resumes) a training run; returns the final ``policy.json``."""
     from offroad_sim.learn.policy import check_spaces
@@ -395,6 +417,11 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                 _imitation(cfg, model, state)
             elif cfg.bc_episodes:  # resumed after imitation, before the first RL checkpoint
                 model.set_parameters(str(cfg.out / "bc" / MODEL_FILE), device="cpu")
+        warmup = min(cfg.critic_warmup_steps, cfg.timesteps) - int(model.num_timesteps)
+        if warmup > 0 and cfg.algo == "ppo":  # the value head learns the (shaped) returns first
+            with frozen_actor(model):
+                model.learn(warmup, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,
+                            tb_log_name=cfg.algo)  # fmt: skip
         remaining = max(0, cfg.timesteps - int(model.num_timesteps))
         if remaining:
             model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,

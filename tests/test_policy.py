@@ -30,6 +30,7 @@ from offroad_sim.learn.policy import (
     load_policy,
     save_policy,
 )
+from offroad_sim.learn.reward import StopShaping
 from offroad_sim.perception.runtime.segmenter import Segmentation
 from offroad_sim.rollout import Stack, run_driver
 
@@ -361,7 +362,7 @@ def test_train_policy_cli_end_to_end_and_resume(tmp_path, capsys):
     meta = json.loads((out / "policy.json").read_text())
     assert meta["algorithm"] == "ppo" and meta["observation"]["size_px"] == 16
     assert meta["mix"] == {"trail_easy": 1.0, "cases": 1.0} and meta["scenarios"] == ["trail_easy"]
-    assert meta["reward"] == "shaped" and meta["shaping"]["collision_penalty"] == 50.0
+    assert meta["reward"] == "shaped" and meta["shaping"] == StopShaping().to_dict()
     assert meta["training"]["env_steps"] >= 256 and meta["training"]["demo_steps"] > 0
     assert (out / "bc" / "model.zip").exists() and (out / "curves.png").exists()
     assert (out / "checkpoints" / "latest.zip").exists()

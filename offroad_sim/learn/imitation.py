@@ -34,12 +34,14 @@ from offroad_sim.learn.policy import LoadedPolicy, load_policy
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 GAMMA = 0.99  # discount of the value targets (PPO's default)
-EXPERT = Stack("expert", perception="oracle", rig="ideal")  # the pilot on ground-truth labels, exact sensing
 
 
 def expert_stack(rig: str = "ideal") -> Stack:
     """The expert under ``rig``: the default pilot on ground-truth labels, sensing as the learner's env."""
-    return EXPERT if rig == "ideal" else Stack("expert", perception="oracle", rig=rig)
+    return Stack("expert", perception="oracle", rig=rig)
+
+
+EXPERT = expert_stack()  # the pilot on ground-truth labels, exact sensing
 
 
 @dataclass
@@ -142,7 +144,7 @@ def demo_job(job: dict[str, Any]) -> dict[str, Any]:
     ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``; optional ``rig``
     (default ``ideal``) and ``case`` (a :func:`~offroad_sim.learn.mix.random_case` on base
     ``scenario``: the episode drives its case world, starting at its speed)."""
-    from offroad_sim.learn.mix import STOP_PATIENCE_S, StopWatch, build_case
+    from offroad_sim.learn.mix import STOP_PATIENCE_S, StopWatch, case_options
 
     px, rig = job["camera_px"], job.get("rig", "ideal")
     env_key = f"env/{job['scenario']}/{px}/{rig}"
@@ -158,7 +160,7 @@ def demo_job(job: dict[str, Any]) -> dict[str, Any]:
     driver = ImitationDriver(ObservationSpec.from_dict(job["spec"]), job["perception"], learner, job["beta"],
                              seed=job["seed"], perception_config=job.get("perception_config"), rig=rig)  # fmt: skip
     case = job.get("case")
-    options = {"world": build_case(case, job["seed"]), "speed_mps": case["speed_mps"]} if case else None
+    options = case_options(case, job["seed"]) if case else None
     env = _WORKER[env_key]
     watch = StopWatch(job.get("stop_patience_s", STOP_PATIENCE_S), env.unwrapped.control_dt)
     watch.reset(case["speed_mps"] if case else 0.0)

@@ -132,11 +132,22 @@ def random_case(rng: np.random.Generator) -> dict[str, Any]:
             "sun": sun}  # fmt: skip
 
 
-def build_case(case: dict[str, Any], seed: int):
-    """The :class:`~offroad_sim.world.types.World` of a :func:`random_case` on world ``seed``."""
+def draw_episode(
+    mix: ScenarioMix, rng: np.random.Generator, seeds: tuple[int, int]
+) -> tuple[str, int, dict[str, Any] | None]:
+    """One training episode from ``mix``: (entry, world seed in A..B-1, the :func:`random_case` of a
+    ``cases`` entry or None), in this order of draws from ``rng``."""
+    entry = mix.draw(rng)
+    world_seed = int(rng.integers(*seeds))
+    return entry, world_seed, random_case(rng) if entry == CASES else None
+
+
+def case_options(case: dict[str, Any], seed: int) -> dict[str, Any]:
+    """The ``reset`` options that drive a :func:`random_case` on world ``seed``: its world, its speed."""
     sun = case.get("sun") or {}
-    return case_world(case["base"], seed, Placement(**case["place"]),
-                      sun_elevation_deg=sun.get("elevation_deg"), sun_azimuth_deg=sun.get("azimuth_deg"))  # fmt: skip
+    world = case_world(case["base"], seed, Placement(**case["place"]),
+                       sun_elevation_deg=sun.get("elevation_deg"), sun_azimuth_deg=sun.get("azimuth_deg"))  # fmt: skip
+    return {"world": world, "speed_mps": case["speed_mps"]}
 
 
 class StopWatch:
@@ -197,18 +208,10 @@ class ScenarioMixEnv(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.entry = self.mix.draw(self._rng)
-        world_seed = int(self._rng.integers(*self.world_seeds))
-        self.case = None
-        if self.entry == CASES:
-            self.case = random_case(self._rng)
-            self.env = self._env(self.case["base"])
-            opts = {**(options or {}), "world": build_case(self.case, world_seed),
-                    "speed_mps": self.case["speed_mps"]}  # fmt: skip
-            obs, info = self.env.reset(seed=world_seed, options=opts)
-        else:
-            self.env = self._env(self.entry)
-            obs, info = self.env.reset(seed=world_seed, options=options)
+        self.entry, world_seed, self.case = draw_episode(self.mix, self._rng, self.world_seeds)
+        self.env = self._env(self.case["base"] if self.case else self.entry)
+        opts = {**(options or {}), **case_options(self.case, world_seed)} if self.case else options
+        obs, info = self.env.reset(seed=world_seed, options=opts)
         self.watch.reset(info["speed_mps"])
         return obs, self._tag(info)
 

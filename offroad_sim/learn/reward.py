@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 from offroad_sim.envs.trail_nav import COLLISION_PENALTY
+from offroad_sim.errors import InputError
 from offroad_sim.vehicle import CORRIDOR
 
 REWARDS = ("env", "shaped")
@@ -113,7 +114,5 @@ class StopShapedReward(gym.Wrapper):
 def shaped(env: gym.Env, reward: str, shaping: dict[str, Any] | None = None) -> gym.Env:
     """``env`` with the named reward: ``env`` (unchanged) or ``shaped``."""
     if reward not in REWARDS:
-        from offroad_sim.errors import InputError
-
         raise InputError(f"--reward: {reward!r} is not allowed; allowed: {', '.join(REWARDS)}")
     return env if reward == "env" else StopShapedReward(env, StopShaping(**(shaping or {})))

@@ -48,7 +48,7 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import save_figure, write_json
 from offroad_sim.learn.features import policy_kwargs
 from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, collect
-from offroad_sim.learn.mix import CASES, STOP_PATIENCE_S, ScenarioMix, random_case
+from offroad_sim.learn.mix import STOP_PATIENCE_S, ScenarioMix, draw_episode
 from offroad_sim.learn.policy import (
     ALGORITHMS,
     MODEL_FILE,
@@ -231,10 +231,9 @@ def evaluate(model, cfg: TrainConfig, progress: bool = False) -> dict[str, Any]:
             raise RuntimeError(f"held-out {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
         results[i] = res
     scores = [results[i] for i in range(len(jobs))]
-    trail = [sc for sc, j in zip(scores, jobs, strict=True) if j["scenario"] != "rock_on_trail"]
-    hazard_collisions = sum(
-        int(sc["collisions"]) for sc, j in zip(scores, jobs, strict=True) if j["scenario"] == "rock_on_trail"
-    )
+    hazard = [j["scenario"] == "rock_on_trail" for j in jobs]
+    trail = [sc for sc, h in zip(scores, hazard, strict=True) if not h]
+    hazard_collisions = sum(int(sc["collisions"]) for sc, h in zip(scores, hazard, strict=True) if h)
     summary = summarize(trail or scores)  # goals, speed and phantom brakes on the trails
     summary["goal_rate"] = summary["successes"] / max(summary["episodes"], 1)
     summary["mean_speed_mps"] = float(np.mean([s["mean_speed_mps"] for s in (trail or scores)]))
@@ -308,9 +307,7 @@ def demo_entries(mix: ScenarioMix, seeds: tuple[int, int], n: int, seed: int) ->
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        name = mix.draw(rng)
-        world_seed = int(rng.integers(*seeds))
-        case = random_case(rng) if name == CASES else None
+        name, world_seed, case = draw_episode(mix, rng, seeds)
         out.append({"scenario": case["base"] if case else name, "seed": world_seed, "case": case})
     return out
 

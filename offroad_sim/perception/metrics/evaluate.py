@@ -312,14 +312,13 @@ def evaluate_perception(
             probs = np.moveaxis(np.asarray(seg.probabilities, np.float32), -1, 0)[None]
             bins.append(reliability_bins(probs, lab[None], ignore_index=IGNORE_INDEX))
             shares.append(path_confidence_share(np.asarray(seg.confidence), lab, TRAIL_CLASSES))
-    iou = np.full(NUM_CLASSES, math.nan)
-    per_class = {}
-    for c, name in enumerate(CLASS_NAMES):
-        tp, gt, pr = cm[c, c], cm[c, :].sum(), cm[:, c].sum()
-        union = gt + pr - tp
-        iou[c] = tp / union if union else math.nan
-        per_class[name] = {"accuracy": float(tp / gt) if gt else None, "iou": None if math.isnan(iou[c]) else float(iou[c]),
-                           "f1": float(2 * tp / (gt + pr)) if gt + pr else None}  # fmt: skip
+    metrics = SegmentationMetrics.from_confusion(cm)  # "ignored" (the last) is no class: rows 0..7 only
+    iou = metrics.iou[:NUM_CLASSES]
+    gt = cm[:NUM_CLASSES].sum(axis=1)
+    per_class = {name: {"accuracy": float(cm[c, c] / gt[c]) if gt[c] else None,  # recall of the class
+                        "iou": None if math.isnan(iou[c]) else float(iou[c]),
+                        "f1": None if math.isnan(metrics.f1[c]) else float(metrics.f1[c])}
+                 for c, name in enumerate(CLASS_NAMES)}  # fmt: skip
     labelled = int(cm[:NUM_CLASSES].sum())
     path = summarize_path_confidence(shares) if shares else None
     result: dict[str, Any] = {

@@ -423,16 +423,16 @@ class FileSegmenter:
         self.name = config.name
         threads = threads or torch.get_num_threads()
         self._head = None  # ONNX logits/probabilities: the graph with the class-map head appended
-        self._build_head = None
+        self._head_args = None  # (output name, session options, input name) of an ONNX scores output
         self._run = self._onnx(threads) if self.runtime == "onnx" else self._torchscript(threads)
         probe_hw = config.size or (64, 64)
         probe = np.random.default_rng(0).integers(0, 256, (*probe_hw, 3), dtype=np.uint8)
         self._check_values = True
         self.predict(probe)  # the values are checked on this frame; shapes on every one
         self._check_values = False
-        if self._build_head is not None:
-            build, input_name = self._build_head
-            head = build()
+        if self._head_args is not None:
+            output, options, input_name = self._head_args
+            head = _head_session(self.path, output, self.config, options)
             self._head = lambda x: head.run(list(HEAD_OUTPUTS), {input_name: x})
 
     def _onnx(self, threads: int):
@@ -459,7 +459,7 @@ class FileSegmenter:
                 f"{self.config.source}: output.name: the model has no output {want!r}; it has {', '.join(names)}"
             )
         if self.config.output_kind != "labels":  # built once the probe frame has checked the output
-            self._build_head = lambda: _head_session(self.path, want, self.config, options), inp.name
+            self._head_args = (want, options, inp.name)
         return lambda x: session.run([want], {inp.name: x})[0]
 
     def _check_input_shape(self, shape: list, type_name: str) -> None:

@@ -148,3 +148,13 @@ def test_number_and_seed_arguments_return_a_valid_value_or_a_clear_error(text):
             assert parse is cli_args._seed_range and "--seeds" in str(err)
         else:
             assert check(value), (parse.__name__, text, value)
+
+
+def test_a_suite_whose_default_scenario_is_null_names_the_file_and_key(tmp_path):
+    # found by test_a_mutated_document_loads_or_names_the_file: a TypeError from pathlib before
+    doc = _suite_doc()
+    doc["defaults"]["scenario"] = None
+    file = tmp_path / "null_scenario.yaml"
+    file.write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputError, match=r"null_scenario\.yaml.*scenario.*expected a scenario name"):
+        _load("suite", file)

@@ -203,7 +203,15 @@ def list_scenarios() -> list[str]:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A shipped scenario name (``trail_easy``) or a path to a YAML file -> the file's path."""
+    """A shipped scenario name (``trail_easy``) or a path to a YAML file -> the file's path.
+
+    Raises:
+        ScenarioError: not a name or path (e.g. a YAML null or number), or no such scenario.
+    """
+    if not isinstance(name_or_path, str | Path) or not str(name_or_path):
+        raise ScenarioError(
+            f"scenario: expected a scenario name ({', '.join(list_scenarios())}) or a YAML file, got {name_or_path!r}"
+        )
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml") or path.exists():
         if not path.is_file():

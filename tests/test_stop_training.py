@@ -206,3 +206,90 @@ def test_a_frozen_actor_keeps_the_policy_while_the_critic_learns():
     assert all(torch.equal(before[n], after[n]) for n in before if n not in critic)
     assert all(p.requires_grad for p in model.policy.parameters())  # unfrozen again
     env.close()
+
+
+def test_the_depth_observation_is_the_rigs_sensed_depth_and_reaches_the_cnn():
+    import gymnasium as gym
+    import torch
+
+    import offroad_sim
+    from offroad_sim.envs.segmentation_obs import SegmentationObservation, nearest_index
+    from offroad_sim.learn.features import ClassIdExtractor
+
+    def make():
+        return gym.make(offroad_sim.ENV_ID, scenario="rock_on_trail", obs_type="dict", camera_width=PX,
+                        camera_height=PX, rig="zed2i")  # fmt: skip
+
+    spec = ObservationSpec(16, 2, confidence=True, depth=True)
+    env = SegmentationObservation(make(), "oracle", spec)
+    obs, _ = env.reset(seed=3)
+    raw_env = make()
+    depth_dm = raw_env.reset(seed=3)[0]["depth_dm"][..., 0]  # the same world and frame (deterministic)
+    raw_env.close()
+    assert obs["depth"].shape == (1, 16, 16) and obs["depth"].dtype == np.uint8
+    assert env.observation_space.contains(obs)
+    idx = nearest_index(PX, 16)  # nearest-neighbour pixels of the env's own depth_dm
+    np.testing.assert_array_equal(obs["depth"][0], depth_dm[idx[:, None], idx[None, :]])
+    assert 0 < obs["depth"].max() <= 255 and obs["depth"][0, -1].mean() > 0  # the ground near by is seen
+    extractor = ClassIdExtractor(env.observation_space)
+    batch = {k: torch.as_tensor(v[None]).float() for k, v in obs.items()}
+    flat = {**batch, "depth": torch.zeros_like(batch["depth"])}
+    assert not torch.allclose(extractor(batch), extractor(flat))  # depth changes the features
+    env.close()
+
+
+def test_a_spec_without_depth_reads_and_writes_as_before():
+    old = {"size_px": 64, "frames": 2, "confidence": True, "state": ["speed_mps", "yaw_rate_rps", "last_steer",
+                                                                     "last_throttle_brake"]}  # fmt: skip
+    spec = ObservationSpec.from_dict(old)
+    assert spec.depth is False and spec.to_dict() == old and "depth" not in spec.space().spaces
+    assert ObservationSpec.from_dict({**old, "depth": True}).to_dict()["depth"] is True
+    with pytest.raises(InputError, match="observation.depth: expected true or false"):
+        ObservationSpec.from_dict({**old, "depth": "yes"}, "p/policy.json")
+
+
+def test_brake_weights_cover_the_second_before_an_expert_brake_within_its_episode():
+    from offroad_sim.learn.imitation import BRAKE_HORIZON_STEPS, Demonstrations, brake_weights
+
+    n = 40
+    actions = np.zeros((n, 2), np.float32)
+    actions[:, 1] = 0.5
+    actions[15, 1] = -1.0  # episode 0 brakes at step 15
+    actions[22, 1] = -1.0  # episode 1 (from 20) brakes at its step 2
+    episode = np.r_[np.zeros(20), np.ones(20)].astype(np.int32)
+    demos = Demonstrations({"state": np.zeros((n, 4), np.float32)}, actions, np.zeros(n, np.float32), episode)
+    w = brake_weights(demos, 4.0)
+    heavy = set(np.flatnonzero(w == 4.0))
+    assert heavy == set(range(15 - BRAKE_HORIZON_STEPS, 16)) | {20, 21, 22}  # never across episodes
+    assert np.all(w[[i for i in range(n) if i not in heavy]] == 1.0)
+
+
+def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
+    """Two experts' actions on one observation: plain cloning fits their mean, weighted cloning the
+    weighted mean, so a rare brake is not averaged away."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    import offroad_sim
+    from offroad_sim.learn.imitation import Demonstrations, _predict, _tensors, behaviour_clone
+
+    spec = ObservationSpec(16, 1)
+
+    class Blank(gym.Env):
+        observation_space = spec.space()
+        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+
+    n = 256
+    obs = {"labels": np.full((n, 1, 16, 16), 2, np.uint8), "state": np.zeros((n, 4), np.float32)}
+    actions = np.zeros((n, 2), np.float32)
+    actions[:, 1] = np.where(np.arange(n) % 4 == 0, -1.0, 1.0)  # a brake in 1 of 4 pairs
+    demos = Demonstrations(obs, actions, np.zeros(n, np.float32), np.arange(n, dtype=np.int32) // 8)
+    fitted = {}
+    for name, weights in (("plain", None), ("weighted", np.where(actions[:, 1] < 0, 9.0, 1.0).astype(np.float32))):
+        model = PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32,
+                    batch_size=32, seed=0, device="cpu")  # fmt: skip
+        behaviour_clone(model, demos, epochs=40, batch_size=64, lr=3e-3, seed=0, progress=False, weights=weights)
+        mean, _ = _predict(model, _tensors(demos.obs, np.arange(1)))
+        fitted[name] = float(mean[0, 1].detach())
+    assert fitted["plain"] == pytest.approx(0.5, abs=0.15)  # (3 x 1 + 1 x -1) / 4
+    assert fitted["weighted"] == pytest.approx(-0.5, abs=0.15)  # (3 x 1 + 9 x -1) / 12

@@ -9,6 +9,10 @@ observation is a ``Dict``:
   image space; the values are ids, never brightness (see :mod:`offroad_sim.learn.features`).
 * ``confidence`` (only with ``ObservationSpec(confidence=True)``): ``(1, size, size)`` uint8, the
   segmenter's max softmax probability of the newest frame times 255 (255 for the oracle).
+* ``depth`` (only with ``ObservationSpec(depth=True)``): ``(1, size, size)`` uint8, the rig's sensed
+  planar depth of the newest frame in decimetres (the env's ``depth_dm``: 0 = invalid or beyond
+  25.5 m), downsampled by nearest neighbour like the labels. It is what a stereo camera gives, so a
+  policy can see geometry (a rock's rise) as the pilot does.
 * ``state``: ``[speed m/s, yaw rate rad/s, last steer, last throttle_brake]``: what wheel encoders
   and a gyro give. No pose, map or ground truth reaches the policy.
 
@@ -45,19 +49,22 @@ class ObservationSpec:
         size_px: label maps are downsampled to ``size_px`` x ``size_px`` [px] (8..256).
         frames: label maps kept, the newest last (1..8).
         confidence: add the newest frame's max softmax probability as a ``confidence`` image.
+        depth: add the newest frame's sensed depth as a ``depth`` image [dm].
     """
 
     size_px: int = 64
     frames: int = 2
     confidence: bool = False
+    depth: bool = False
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("size_px", 8, 256), ("frames", 1, 8)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise InputError(f"observation.{name}: expected a whole number in {lo}..{hi}, got {v!r}")
-        if not isinstance(self.confidence, bool):
-            raise InputError(f"observation.confidence: expected true or false, got {self.confidence!r}")
+        for name in ("confidence", "depth"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"observation.{name}: expected true or false, got {getattr(self, name)!r}")
 
     def space(self) -> spaces.Dict:
         """The observation space (see the module docstring)."""
@@ -65,11 +72,17 @@ class ObservationSpec:
         keys: dict[str, spaces.Space] = {"labels": spaces.Box(0, 255, (self.frames, s, s), np.uint8)}
         if self.confidence:
             keys["confidence"] = spaces.Box(0, 255, (1, s, s), np.uint8)
+        if self.depth:
+            keys["depth"] = spaces.Box(0, 255, (1, s, s), np.uint8)
         keys["state"] = spaces.Box(STATE_LOW[STATE_INDEX], STATE_HIGH[STATE_INDEX], dtype=np.float32)
         return spaces.Dict(keys)
 
     def to_dict(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "state": list(POLICY_STATE)}
+        """The ``policy.json`` form; ``depth`` only when set, so that older folders read the same."""
+        out = dataclasses.asdict(self)
+        if not self.depth:
+            del out["depth"]
+        return {**out, "state": list(POLICY_STATE)}
 
     @classmethod
     def from_dict(cls, raw: Any, source: str = "policy.json") -> ObservationSpec:
@@ -80,12 +93,12 @@ class ObservationSpec:
         """
         if not isinstance(raw, dict):
             raise InputError(
-                f"{source}: observation: expected a mapping with size_px, frames, confidence, got {raw!r}"
+                f"{source}: observation: expected a mapping with size_px, frames, confidence, depth, got {raw!r}"
             )
-        unknown = set(raw) - {"size_px", "frames", "confidence", "state"}
+        unknown = set(raw) - {"size_px", "frames", "confidence", "depth", "state"}
         if unknown:
             raise InputError(
-                f"{source}: observation.{sorted(unknown)[0]}: unknown key; allowed: size_px, frames, confidence, state"
+                f"{source}: observation.{sorted(unknown)[0]}: unknown key; allowed: size_px, frames, confidence, depth, state"
             )
         if raw.get("state", list(POLICY_STATE)) != list(POLICY_STATE):
             raise InputError(
@@ -117,7 +130,9 @@ class PolicyObservation:
         self._history = np.zeros((spec.frames, spec.size_px, spec.size_px), np.uint8)
         self._started = False
 
-    def _parts(self, seg: Segmentation, state: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def _parts(
+        self, seg: Segmentation, state: np.ndarray, depth_dm: np.ndarray | None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         labels = np.asarray(seg.labels)[self._rows, self._cols]
         extra: dict[str, np.ndarray] = {}
         if self.spec.confidence:
@@ -128,28 +143,40 @@ class PolicyObservation:
                 else np.rint(np.asarray(conf)[self._rows, self._cols] * 255.0).astype(np.uint8)
             )
             extra["confidence"] = small[None]
+        if self.spec.depth:
+            if depth_dm is None:
+                raise InputError("observation.depth: the env gives no depth_dm (make it with obs_type='dict')")
+            depth = np.asarray(depth_dm)
+            depth = depth[..., 0] if depth.ndim == 3 else depth
+            extra["depth"] = depth[self._rows, self._cols][None].copy()
         extra["state"] = np.asarray(state, np.float32)[STATE_INDEX].copy()
         return labels, extra
 
-    def reset(self, seg: Segmentation, state: np.ndarray) -> dict[str, np.ndarray]:
-        """The first observation of an episode: the history filled with its first frame."""
-        labels, extra = self._parts(seg, state)
+    def reset(
+        self, seg: Segmentation, state: np.ndarray, depth_dm: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """The first observation of an episode: the history filled with its first frame.
+        ``depth_dm`` is the env's (H, W, 1) ``depth_dm``, needed only with ``spec.depth``."""
+        labels, extra = self._parts(seg, state, depth_dm)
         self._history[:] = labels
         self._started = True
         return {"labels": self._history.copy(), **extra}
 
-    def observe(self, seg: Segmentation, state: np.ndarray) -> dict[str, np.ndarray]:
+    def observe(self, seg: Segmentation, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """:meth:`reset` for the first frame since construction or :meth:`clear`, then :meth:`step`
-        (a driver's view, which sees no episode boundaries)."""
-        return self.step(seg, state) if self._started else self.reset(seg, state)
+        (a driver's view, which sees no episode boundaries), of the env's ``dict`` observation."""
+        part = self.step if self._started else self.reset
+        return part(seg, obs["state"], obs.get("depth_dm"))
 
     def clear(self) -> None:
         """Forgets the history: the next :meth:`observe` starts an episode."""
         self._started = False
 
-    def step(self, seg: Segmentation, state: np.ndarray) -> dict[str, np.ndarray]:
+    def step(
+        self, seg: Segmentation, state: np.ndarray, depth_dm: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         """The next observation: the oldest frame dropped, this one appended."""
-        labels, extra = self._parts(seg, state)
+        labels, extra = self._parts(seg, state, depth_dm)
         self._history[:-1] = self._history[1:]
         self._history[-1] = labels
         return {"labels": self._history.copy(), **extra}
@@ -206,12 +233,13 @@ class SegmentationObservation(gym.Wrapper):
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self.last_segmentation = segment(self.segmenter, obs)
-        return self.builder.reset(self.last_segmentation, obs["state"]), info
+        return self.builder.reset(self.last_segmentation, obs["state"], obs.get("depth_dm")), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.last_segmentation = segment(self.segmenter, obs)
-        return self.builder.step(self.last_segmentation, obs["state"]), reward, terminated, truncated, info
+        obs = self.builder.step(self.last_segmentation, obs["state"], obs.get("depth_dm"))
+        return obs, reward, terminated, truncated, info
 
 
 class VecSegmentation(VecEnvWrapper):
@@ -251,7 +279,7 @@ class VecSegmentation(VecEnvWrapper):
         frames = self._split(self.venv.reset(), self.num_envs)
         segs = self._segment(frames)
         return self._stack(
-            [b.reset(s, f["state"]) for b, s, f in zip(self.builders, segs, frames, strict=True)]
+            [b.reset(s, f["state"], f.get("depth_dm")) for b, s, f in zip(self.builders, segs, frames, strict=True)]
         )
 
     def step_wait(self):
@@ -263,10 +291,9 @@ class VecSegmentation(VecEnvWrapper):
         out = []
         for i, (builder, frame) in enumerate(zip(self.builders, frames, strict=True)):
             if i in terminal:  # the finished episode's last frame, then the new episode's first
-                infos[i]["terminal_observation"] = builder.step(
-                    terminal[i], infos[i]["terminal_observation"]["state"]
-                )
-                out.append(builder.reset(segs[i], frame["state"]))
+                last = infos[i]["terminal_observation"]
+                infos[i]["terminal_observation"] = builder.step(terminal[i], last["state"], last.get("depth_dm"))
+                out.append(builder.reset(segs[i], frame["state"], frame.get("depth_dm")))
             else:
-                out.append(builder.step(segs[i], frame["state"]))
+                out.append(builder.step(segs[i], frame["state"], frame.get("depth_dm")))
         return self._stack(out), rewards, dones, infos

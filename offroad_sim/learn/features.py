@@ -3,7 +3,8 @@
 SB3 treats a ``uint8`` image space as brightness: ``normalize_images=True`` divides it by 255, and its
 CNNs read the ids 0..7 as grey levels. Label maps are categorical, so this extractor turns each
 class id into a one-hot channel (``num_classes`` per stacked frame) and runs a small CNN; a
-``confidence`` image (uint8, probability x 255) joins the CNN's input as channels scaled to [0, 1];
+``confidence`` image (uint8, probability x 255) and a ``depth`` image (uint8 decimetres, 0 = invalid)
+join the CNN's input as channels scaled to [0, 1] (depth: 25.5 m = 1);
 any other ``Box`` keys of a ``Dict`` space (e.g. ``state``) are flattened and concatenated. Pass
 :func:`policy_kwargs` to the policy: it also switches SB3's division off (``normalize_images=False``),
 without which the ids would arrive as fractions of 1/255 and one-hot to class 0.
@@ -26,6 +27,8 @@ from offroad_sim.classes import NUM_CLASSES
 
 LABEL_KEY = "labels"
 CONFIDENCE_KEY = "confidence"  # an optional (K, H, W) uint8 image of probabilities x 255
+DEPTH_KEY = "depth"  # an optional (K, H, W) uint8 image of sensed depth [dm]
+IMAGE_KEYS = (CONFIDENCE_KEY, DEPTH_KEY)  # extra images beside the labels, in this channel order
 
 
 def _label_layout(space: gym.spaces.Box) -> tuple[int, int, int, bool]:
@@ -93,20 +96,18 @@ class ClassIdExtractor(BaseFeaturesExtractor):
                     f"a Dict observation needs a {LABEL_KEY!r} key, got {list(observation_space)}"
                 )
             label_space = observation_space[LABEL_KEY]
-            self._confidence = CONFIDENCE_KEY in observation_space.spaces
-            self._vector_keys = [k for k in observation_space.spaces if k not in (LABEL_KEY, CONFIDENCE_KEY)]
+            self._images = [k for k in IMAGE_KEYS if k in observation_space.spaces]
+            self._vector_keys = [k for k in observation_space.spaces if k != LABEL_KEY and k not in IMAGE_KEYS]
             extra = sum(int(np.prod(observation_space[k].shape)) for k in self._vector_keys)
         else:
-            label_space, self._vector_keys, extra, self._confidence = observation_space, [], 0, False
+            label_space, self._vector_keys, extra, self._images = observation_space, [], 0, []
         frames, height, width, self._channel_first = _label_layout(label_space)
         extra_channels = 0
-        if self._confidence:
-            conf_shape = observation_space[CONFIDENCE_KEY].shape
-            if len(conf_shape) != 3 or tuple(conf_shape[1:]) != (height, width):
-                raise ValueError(
-                    f"{CONFIDENCE_KEY!r} must be (E, {height}, {width}) like the labels, got {conf_shape}"
-                )
-            extra_channels = int(conf_shape[0])
+        for key in self._images:
+            shape = observation_space[key].shape
+            if len(shape) != 3 or tuple(shape[1:]) != (height, width):
+                raise ValueError(f"{key!r} must be (E, {height}, {width}) like the labels, got {shape}")
+            extra_channels += int(shape[0])
         self.cnn = _LabelCNN(frames, height, width, num_classes, channels, extra_channels)
         self.head = nn.Sequential(nn.Linear(self.cnn.out_dim + extra, features_dim), nn.ReLU())
 
@@ -114,7 +115,8 @@ class ClassIdExtractor(BaseFeaturesExtractor):
         ids = observations[LABEL_KEY] if isinstance(observations, dict) else observations
         if not self._channel_first:
             ids = ids.permute(0, 3, 1, 2)
-        extra = observations[CONFIDENCE_KEY].float() / 255.0 if self._confidence else None
+        images = [observations[k].float() / 255.0 for k in self._images]
+        extra = torch.cat(images, dim=1) if images else None
         parts = [self.cnn(ids, extra)] + [observations[k].flatten(1).float() for k in self._vector_keys]
         return self.head(torch.cat(parts, dim=1))
 

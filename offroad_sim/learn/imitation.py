@@ -34,6 +34,8 @@ from offroad_sim.learn.policy import LoadedPolicy, load_policy
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 GAMMA = 0.99  # discount of the value targets (PPO's default)
+BRAKE_HORIZON_STEPS = 10  # 1 s at the env's 10 Hz control rate: the approach before an expert brake
+BRAKE_BELOW = -0.2  # an expert throttle_brake below this is a brake
 
 
 def expert_stack(rig: str = "ideal") -> Stack:
@@ -127,7 +129,7 @@ class ImitationDriver:
 
     def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         seg = segment(self.segmenter, obs)
-        pobs = self.builder.observe(seg, obs["state"])
+        pobs = self.builder.observe(seg, obs)
         expert = np.asarray(self.expert.act(env, obs, info), np.float32)
         self.obs.append(pobs)
         self.actions.append(expert)
@@ -210,14 +212,32 @@ def _predict(model, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.T
     return policy.actor(obs, deterministic=True), None  # SAC: the squashed mean action
 
 
+def brake_weights(demos: Demonstrations, weight: float, horizon: int = BRAKE_HORIZON_STEPS) -> np.ndarray:
+    """Per-pair cloning weights: ``weight`` where the expert brakes now or within the next ``horizon``
+    steps of the same episode, 1 elsewhere.
+
+    Braking is a few percent of the pairs, so a plain mean squared error lets the clone average it
+    away and brake late or not at all; weighting the approach makes its onsets count.
+    """
+    brake = demos.actions[:, 1] < BRAKE_BELOW
+    soon = brake.copy()
+    for k in range(1, horizon + 1):
+        later = np.zeros_like(brake)
+        later[:-k] = brake[k:] & (demos.episode[k:] == demos.episode[:-k])
+        soon |= later
+    return np.where(soon, np.float32(weight), np.float32(1.0)).astype(np.float32)
+
+
 def behaviour_clone(
     model, demos: Demonstrations, *, epochs: int = 10, batch_size: int = 256, lr: float = 3e-4,
     value_coef: float = 0.05, val_fraction: float = 0.1, seed: int = 0, progress: bool = True,
+    weights: np.ndarray | None = None,
 ) -> list[dict[str, float]]:  # fmt: skip
-    """Fits the policy's mean action to the expert's (MSE) and, for PPO, its value to the returns.
+    """Fits the policy's mean action to the expert's (MSE, weighted per pair by ``weights`` if given,
+    e.g. :func:`brake_weights`) and, for PPO, its value to the returns.
 
     Episodes are split into train and validation (``val_fraction``); returns per epoch
-    ``{"epoch", "train_action_mse", "val_action_mse", "train_value_mse"}``.
+    ``{"epoch", "train_action_mse", "val_action_mse", "train_value_mse"}`` (the MSEs unweighted).
     """
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
@@ -231,6 +251,7 @@ def behaviour_clone(
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
     actions = torch.as_tensor(demos.actions)
     returns = torch.as_tensor(demos.returns)
+    pair_w = torch.as_tensor(np.ones(len(demos), np.float32) if weights is None else weights)
     policy = model.policy
     params = [p for n, p in policy.named_parameters() if n != "log_std"]
     opt = torch.optim.Adam(params, lr=lr)
@@ -242,9 +263,11 @@ def behaviour_clone(
         for start in range(0, len(order), batch_size):
             idx = order[start : start + batch_size]
             mean, value = _predict(model, _tensors(demos.obs, idx))
-            a_loss = torch.mean((mean - actions[idx]) ** 2)
+            sq = (mean - actions[idx]) ** 2
+            a_loss = torch.mean(sq)
+            fit = torch.mean(pair_w[idx, None] * sq) / torch.mean(pair_w[idx])
             v_loss = torch.mean((value - returns[idx]) ** 2) if value is not None else torch.zeros(())
-            loss = a_loss + value_coef * v_loss
+            loss = fit + value_coef * v_loss
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(params, 1.0)

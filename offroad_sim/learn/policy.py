@@ -252,7 +252,7 @@ class PolicyDriver:
 
     def act(self, env: gym.Env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         seg = segment(self.segmenter, obs)
-        pobs = self.builder.observe(seg, obs["state"])
+        pobs = self.builder.observe(seg, obs)
         action = self.policy.act(pobs)
         braking = False
         if self.shield is not None:

@@ -47,7 +47,7 @@ from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
 from offroad_sim.io import save_figure, write_json
 from offroad_sim.learn.features import policy_kwargs
-from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, collect
+from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, brake_weights, collect
 from offroad_sim.learn.mix import STOP_PATIENCE_S, ScenarioMix, draw_episode
 from offroad_sim.learn.policy import (
     ALGORITHMS,
@@ -98,6 +98,7 @@ class TrainConfig:
     rig: str = "ideal"
     stop_patience_s: float = STOP_PATIENCE_S
     dagger_hazard_weight: float = 1.0
+    bc_brake_weight: float = 1.0  # cloning weight of the pairs within BRAKE_HORIZON_S before an expert brake
     eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
     critic_warmup_steps: int = 0  # PPO: RL steps with the actor frozen, the value head learning alone
 
@@ -107,10 +108,10 @@ class TrainConfig:
         self.mix = ScenarioMix.parse(self.mix)
         if self.reward not in REWARDS:
             raise InputError(f"--reward: {self.reward!r} is not allowed; allowed: {', '.join(REWARDS)}")
-        if not self.dagger_hazard_weight > 0:
-            raise InputError(
-                f"--dagger-hazard-weight: expected a number > 0, got {self.dagger_hazard_weight!r}"
-            )
+        for name in ("dagger_hazard_weight", "bc_brake_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise InputError(f"--{name.replace('_', '-')}: expected a number > 0, got {v!r}")
         if self.algo not in ALGORITHMS:
             raise InputError(f"--algo: {self.algo!r} is not allowed; allowed: {', '.join(ALGORITHMS)}")
         a, b = self.seeds
@@ -188,6 +189,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "train_seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
         "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
         "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
+        "bc_brake_weight": cfg.bc_brake_weight,
         "training": {k: state.get(k) for k in ("env_steps", "demo_steps", "wall_s", "cpu_s", "bc")},
         "metrics": metrics or {},
         "command": cfg.command,
@@ -288,7 +290,9 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
             state.data["demo_steps"] += len(demos)
         rounds.append(Demonstrations.load(path))
         data = Demonstrations.concat(rounds)
-        history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress)
+        weights = brake_weights(data, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
+        history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress,
+                                  weights=weights)  # fmt: skip
         last = k == cfg.dagger_rounds  # only the final cloned policy is evaluated (it is what RL starts from)
         metrics = evaluate(model, cfg, progress=cfg.progress) if last else None
         bc = {"rounds": k + 1, "pairs": len(data), "history": history, **({"eval": metrics} if last else {})}
@@ -399,7 +403,7 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                        **({"perception_config": cfg.perception_config} if cfg.perception_config else {}), "mix": cfg.mix.to_dict(),
                        "reward": cfg.reward, "rig": cfg.rig,
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
-                       "seed": cfg.seed}, command=cfg.command)  # fmt: skip
+                       "bc_brake_weight": cfg.bc_brake_weight, "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)
     venv = make_vec_env(cfg, batched=cfg.batched_segmentation)
     try:

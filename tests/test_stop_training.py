@@ -285,10 +285,15 @@ def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
     actions[:, 1] = np.where(np.arange(n) % 4 == 0, -1.0, 1.0)  # a brake in 1 of 4 pairs
     demos = Demonstrations(obs, actions, np.zeros(n, np.float32), np.arange(n, dtype=np.int32) // 8)
     fitted = {}
-    for name, weights in (("plain", None), ("weighted", np.where(actions[:, 1] < 0, 9.0, 1.0).astype(np.float32))):
+    for name, weights in (
+        ("plain", None),
+        ("weighted", np.where(actions[:, 1] < 0, 9.0, 1.0).astype(np.float32)),
+    ):
         model = PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32,
                     batch_size=32, seed=0, device="cpu")  # fmt: skip
-        behaviour_clone(model, demos, epochs=40, batch_size=64, lr=3e-3, seed=0, progress=False, weights=weights)
+        behaviour_clone(
+            model, demos, epochs=40, batch_size=64, lr=3e-3, seed=0, progress=False, weights=weights
+        )
         mean, _ = _predict(model, _tensors(demos.obs, np.arange(1)))
         fitted[name] = float(mean[0, 1].detach())
     assert fitted["plain"] == pytest.approx(0.5, abs=0.15)  # (3 x 1 + 1 x -1) / 4

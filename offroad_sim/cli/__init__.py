@@ -428,7 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size-px", type=_positive_int, default=64, help="policy label maps [px] (8..256)")
     p.add_argument("--frames", type=_positive_int, default=2, help="label maps of history (1..8)")
     p.add_argument("--confidence", action="store_true", help="add the segmenter's confidence image")
-    p.add_argument("--depth", action="store_true", help="add the rig's sensed depth image (what the pilot sees)")
+    p.add_argument(
+        "--depth", action="store_true", help="add the rig's sensed depth image (what the pilot sees)"
+    )
     p.add_argument(
         "--bc-brake-weight",
         type=float,

@@ -145,7 +145,9 @@ class PolicyObservation:
             extra["confidence"] = small[None]
         if self.spec.depth:
             if depth_dm is None:
-                raise InputError("observation.depth: the env gives no depth_dm (make it with obs_type='dict')")
+                raise InputError(
+                    "observation.depth: the env gives no depth_dm (make it with obs_type='dict')"
+                )
             depth = np.asarray(depth_dm)
             depth = depth[..., 0] if depth.ndim == 3 else depth
             extra["depth"] = depth[self._rows, self._cols][None].copy()
@@ -279,7 +281,10 @@ class VecSegmentation(VecEnvWrapper):
         frames = self._split(self.venv.reset(), self.num_envs)
         segs = self._segment(frames)
         return self._stack(
-            [b.reset(s, f["state"], f.get("depth_dm")) for b, s, f in zip(self.builders, segs, frames, strict=True)]
+            [
+                b.reset(s, f["state"], f.get("depth_dm"))
+                for b, s, f in zip(self.builders, segs, frames, strict=True)
+            ]
         )
 
     def step_wait(self):
@@ -292,7 +297,9 @@ class VecSegmentation(VecEnvWrapper):
         for i, (builder, frame) in enumerate(zip(self.builders, frames, strict=True)):
             if i in terminal:  # the finished episode's last frame, then the new episode's first
                 last = infos[i]["terminal_observation"]
-                infos[i]["terminal_observation"] = builder.step(terminal[i], last["state"], last.get("depth_dm"))
+                infos[i]["terminal_observation"] = builder.step(
+                    terminal[i], last["state"], last.get("depth_dm")
+                )
                 out.append(builder.reset(segs[i], frame["state"], frame.get("depth_dm")))
             else:
                 out.append(builder.step(segs[i], frame["state"], frame.get("depth_dm")))

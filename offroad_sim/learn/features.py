@@ -97,7 +97,9 @@ class ClassIdExtractor(BaseFeaturesExtractor):
                 )
             label_space = observation_space[LABEL_KEY]
             self._images = [k for k in IMAGE_KEYS if k in observation_space.spaces]
-            self._vector_keys = [k for k in observation_space.spaces if k != LABEL_KEY and k not in IMAGE_KEYS]
+            self._vector_keys = [
+                k for k in observation_space.spaces if k != LABEL_KEY and k not in IMAGE_KEYS
+            ]
             extra = sum(int(np.prod(observation_space[k].shape)) for k in self._vector_keys)
         else:
             label_space, self._vector_keys, extra, self._images = observation_space, [], 0, []

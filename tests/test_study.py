@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from offroad_sim.errors import InputError
@@ -114,9 +115,12 @@ def test_any_perception_source_is_scored_offline_and_joins_the_study(run_with_ep
     assert oracle["miou"] == pytest.approx(1.0) and oracle["pixel_accuracy"] == pytest.approx(1.0)
     assert oracle["ece"] is None  # labels only: no probabilities, no calibration
     flat = evaluate_perception("all_trail_seg:factory", data, tmp_path / "flat", progress=False)
-    assert CLASS_NAMES[2] == "smooth_trail" and flat["per_class"]["smooth_trail"][
-        "accuracy"
-    ] == pytest.approx(1.0)
+    smooth = flat["per_class"]["smooth_trail"]
+    assert CLASS_NAMES[2] == "smooth_trail" and smooth["recall"] == pytest.approx(
+        1.0
+    )  # every pixel is called trail
+    truth = np.asarray(flat["confusion"])[:8].sum(axis=1)  # one-vs-rest (paper eq. 1): the true trail share
+    assert smooth["accuracy"] == pytest.approx(truth[2] / truth.sum())
     assert 0.0 < flat["pixel_accuracy"] < 1.0 and flat["miou"] < 0.5
     assert (tmp_path / "flat" / "metrics.json").is_file() and (tmp_path / "flat" / "confusion.png").is_file()
     ckpts = checkpoints_of(["all_trail_seg:factory"], [str(run_with_epochs / "run")])

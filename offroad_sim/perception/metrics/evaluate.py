@@ -289,8 +289,10 @@ def evaluate_perception(
 
     What :func:`evaluate_segmenter` gives for a checkpoint, minus what needs the network's own
     logits: no temperature fit (``temperature`` None). Pixels the model maps to ``ignore`` (label
-    ``UNKNOWN``) count as misses of their true class. ECE and the path-confidence share come from the
-    YCOR probabilities, and are None for a model that gives labels only.
+    ``UNKNOWN``) count as misses of their true class. ``per_class`` holds the paper's accuracy, IoU
+    and F1 (as in :func:`evaluate_segmenter`) and the class's ``recall`` (TP / true pixels). ECE and
+    the path-confidence share come from the YCOR probabilities, and are None for a model that gives
+    labels only.
     """
     from offroad_sim.classes import CLASS_NAMES, NUM_CLASSES, TRAIL_CLASSES
     from offroad_sim.perception.data.class_maps import UNKNOWN
@@ -315,9 +317,13 @@ def evaluate_perception(
     metrics = SegmentationMetrics.from_confusion(cm)  # "ignored" (the last) is no class: rows 0..7 only
     iou = metrics.iou[:NUM_CLASSES]
     gt = cm[:NUM_CLASSES].sum(axis=1)
-    per_class = {name: {"accuracy": float(cm[c, c] / gt[c]) if gt[c] else None,  # recall of the class
-                        "iou": None if math.isnan(iou[c]) else float(iou[c]),
-                        "f1": None if math.isnan(metrics.f1[c]) else float(metrics.f1[c])}
+
+    def value(x: float) -> float | None:
+        return None if math.isnan(x) else float(x)
+
+    # accuracy is the paper's one-vs-rest eq. 1, as in eval-seg's metrics.json; recall is TP / true
+    per_class = {name: {"accuracy": value(metrics.accuracy[c]), "iou": value(iou[c]), "f1": value(metrics.f1[c]),
+                        "recall": float(cm[c, c] / gt[c]) if gt[c] else None}
                  for c, name in enumerate(CLASS_NAMES)}  # fmt: skip
     labelled = int(cm[:NUM_CLASSES].sum())
     path = summarize_path_confidence(shares) if shares else None

@@ -135,6 +135,8 @@ def test_one_and_two_workers_give_the_same_rows_and_the_report_has_every_part(tm
     )
     page = (tmp_path / "report" / "report.html").read_text()
     assert page.count("data:image/png;base64,") == len(summary["plots"]) == 4
+    # a run outside the working directory is named by its folder, never by this machine's path
+    assert summary["run_dir"] == "one" and str(tmp_path) not in md and str(tmp_path) not in page
     saved = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert {(g["stack"], g["scenario"]) for g in saved["groups"]} >= {
         ("oracle", "trail_easy"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -40,7 +41,6 @@ def test_every_result_table_matches_the_summary_it_names():
 
 
 def test_a_table_that_differs_from_its_summary_is_caught_and_regenerated(tmp_path):
-    import json
     import shutil
 
     from offroad_sim.cli import main
@@ -67,3 +67,136 @@ def test_a_table_that_differs_from_its_summary_is_caught_and_regenerated(tmp_pat
     with pytest.raises(InputError, match="nobody"):
         update([page])
     assert main(["tables", str(page)]) == 2
+
+
+def _seg_record() -> dict:
+    """A small per-scenario segmentation record in the layout of ``policies/default/per_scenario.json``."""
+    commands = [
+        "offroad-sim dataset --scenario S --seeds 700:712 --frames 15 --out DATA",
+        "offroad-sim eval-seg --checkpoint default --data DATA --out OUT",
+    ]
+    return {
+        "scenarios": {
+            "easy": {"commands": commands, "frames": 120, "labelled_pixels": 1966080, "miou": 0.8775,
+                     "pixel_accuracy": 0.98246, "iou": {"sky": 0.99541, "puddle": 0.5049}},
+            "hard": {"commands": commands, "frames": 120, "labelled_pixels": 1966080, "miou": 0.89458,
+                     "pixel_accuracy": 0.9, "iou": {"sky": 0.98093, "puddle": None}},
+        }
+    }  # fmt: skip
+
+
+def _block(tmp_path, record, opts: str = ""):
+    (tmp_path / "rec.json").write_text(json.dumps(record))
+    page = tmp_path / "page.md"
+    page.write_text(f"<!-- results: rec.json{opts} -->\n<!-- /results -->\n")
+    return page
+
+
+def test_the_per_scenario_segmentation_table_shows_miou_and_iou_per_class_rounded(tmp_path):
+    from offroad_sim.eval.report.tables import update
+
+    page = _block(tmp_path, _seg_record())
+    assert update([page])["drifted"] == [str(page)]
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Per-scenario segmentation, checkpoint `default` ([rec.json](rec.json)); data set `--seeds 700:712`; "
+        "120 frames and 1,966,080 labelled pixels per scenario; "
+        "date and offroad-sim version not recorded in this file."
+    )
+    assert lines[3:8] == [
+        "| scenario | mIoU | sky | puddle |",
+        "|---|---|---|---|",
+        "| easy | **0.877** | 1.00 | 0.50 |",  # 0.8775 is 0.87749... in binary; IoU to 2 decimals
+        "| hard | **0.895** | 0.98 | - |",  # an undefined IoU (absent class) is "-"
+        "<!-- /results -->",
+    ]
+    assert update([page], check=True)["drifted"] == []
+    record = _seg_record()
+    record["provenance"] = {
+        "seeds": {"easy": [704, 712, 8], "hard": [704, 712, 8]},
+        "measured": "2026-12-17",
+        "package_versions": ["0.1.0.dev11"],
+        "backfilled": "from the card",
+    }
+    page = _block(tmp_path, record, " kind=seg_scenarios scenarios=hard,easy classes=puddle columns=miou,iou,pixel_accuracy,frames")  # fmt: skip
+    update([page])
+    lines = page.read_text().splitlines()
+    assert "; test world seeds 704-711 per scenario; " in lines[1]
+    assert lines[1].endswith("; measured 2026-12-17; offroad-sim 0.1.0.dev11; provenance from the card.")
+    assert lines[3] == "| scenario | mIoU | puddle | pixel accuracy | frames |"
+    assert lines[5:7] == [
+        "| hard | **0.895** | - | 0.900 | 120 |",
+        "| easy | **0.877** | 0.50 | 0.982 | 120 |",
+    ]
+
+
+def test_the_per_class_segmentation_table_of_an_eval_seg_metrics_json(tmp_path):
+    import numpy as np
+
+    from offroad_sim.eval.report.tables import update
+    from offroad_sim.perception.metrics import SegmentationMetrics
+
+    cm = np.array([[8, 2, 0], [0, 10, 0], [0, 0, 0]])  # rows true, columns predicted; class c absent
+    metrics = {
+        **SegmentationMetrics.from_confusion(cm).to_dict(["a", "b", "c"]),
+        "split": "test", "num_images": 2, "labelled_pixels": 20, "class_set": "toy3", "checkpoint": "runs/x",
+    }  # fmt: skip
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "metrics.json").write_text(json.dumps(metrics))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: eval/metrics.json -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Segmentation, checkpoint `runs/x` on split `test` ([metrics.json](eval/metrics.json)); "
+        "world seeds not recorded; 2 frames, 20 labelled pixels (toy3); "
+        "date and offroad-sim version not recorded in this file."
+    )
+    assert lines[3:8] == [
+        "| class | accuracy % | IoU % | F1 % |",
+        "|---|---|---|---|",
+        "| a | 90.0 | 80.0 | 88.9 |",  # (TP + TN) / all = 18/20, 8/10, 16/18 = 0.8889
+        "| b | 90.0 | 83.3 | 90.9 |",  # 18/20, 10/12 = 0.8333, 20/22 = 0.9091
+        "| c | - | - | - |",
+    ]
+    page.write_text("<!-- results: eval/metrics.json classes=b columns=iou -->\n<!-- /results -->\n")
+    update([page])
+    assert page.read_text().splitlines()[3:6] == ["| class | IoU % |", "|---|---|", "| b | 83.3 |"]
+
+
+@pytest.mark.parametrize(
+    ("opts", "message"),
+    [
+        (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes\)"),
+        (" stacks=default", r"stacks= does not apply to a seg_scenarios table; allowed: kind=, scenarios=, "
+                            r"classes=, columns="),
+        (" classes=sky,mud", r"classes: 'mud' is not in rec.json; it has sky, puddle"),
+        (" scenarios=easy,nowhere", r"scenarios: 'nowhere' is not in rec.json; it has easy, hard"),
+        (" columns=miou,goals", r"columns: 'goals' is not allowed; allowed: frames, miou, iou, pixel_accuracy, "
+                                r"ece, path_confidence"),
+        (" kind=seg_classes", r"kind=seg_classes but rec.json holds a seg_scenarios record"),
+        (" kind=segmentation", r"kind: 'segmentation' is not allowed; allowed: driving, seg_scenarios, seg_classes"),
+    ],
+)  # fmt: skip
+def test_a_bad_segmentation_block_names_the_file_and_the_allowed_values(tmp_path, opts, message):
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    page = _block(tmp_path, _seg_record(), opts)
+    with pytest.raises(InputError, match=message) as err:
+        update([page])
+    assert str(err.value).startswith(f"{page}: results block 1: ")
+    page.write_text("<!-- results: rec.json -->\n<!-- /results -->\n")
+    (tmp_path / "rec.json").write_text(json.dumps({"scenarios": {"easy": {"miou": 0.9}}}))
+    with pytest.raises(InputError, match=r"rec.json is none of: a campaign summary"):
+        update([page])
+
+
+def test_the_drift_check_covers_the_model_card():
+    from offroad_sim.eval.report.tables import default_files, regenerate
+
+    card = ROOT / "policies" / "default" / "MODEL_CARD.md"
+    assert card in default_files(ROOT)
+    text, blocks = regenerate(card)
+    assert blocks >= 1 and "<!-- results: per_scenario.json -->" in text
+    assert text == card.read_text(encoding="utf-8"), "run `offroad-sim tables` and commit"

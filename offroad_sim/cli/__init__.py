@@ -186,7 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser(
-        "tables", help="regenerate the result tables in Markdown files from the summary.json each names"
+        "tables",
+        help="regenerate the result tables in Markdown files from the JSON each names (a campaign summary.json, per_scenario.json or metrics.json)",
     )
     p.add_argument(
         "files", nargs="*", help="Markdown files (default: README.md, docs/**/*.md, policies/*/*.md)"

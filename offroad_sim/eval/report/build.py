@@ -205,6 +205,15 @@ def _plots(
     return figs
 
 
+def shown_path(run_dir: Path) -> str:
+    """How a report names its run folder: relative to the working directory when inside it, else
+    the folder's name (an absolute path of the machine that ran it means nothing to a reader)."""
+    try:
+        return run_dir.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return run_dir.name
+
+
 def build_report(run_dir: str | Path, out_dir: str | Path) -> dict[str, Any]:
     """Writes ``summary.json``, ``report.md``, ``report.html`` and the PNG plots; returns the summary.
 
@@ -225,7 +234,7 @@ def build_report(run_dir: str | Path, out_dir: str | Path) -> dict[str, Any]:
     else:
         meta = {}
     order = [s for s in (order or []) if any(r["stack"] == s for r in rows)] or None
-    summary = {"campaign": meta.get("campaign"), "run_dir": str(run_dir), "provenance": provenance(run_dir, rows),
+    summary = {"campaign": meta.get("campaign"), "run_dir": shown_path(run_dir), "provenance": provenance(run_dir, rows),
                **summarize_run(rows, order)}  # fmt: skip
     figs = _plots(summary, rows, evs)
     images = {}
@@ -234,11 +243,11 @@ def build_report(run_dir: str | Path, out_dir: str | Path) -> dict[str, Any]:
         images[name] = base64.b64encode((out_dir / f"{name}.png").read_bytes()).decode()
     tables = _tables(summary)
     title = f"Campaign {summary['campaign'] or run_dir.name}"
-    md = [f"# {title}", "", f"{len(rows)} episodes from `{run_dir}`.", ""]
+    md = [f"# {title}", "", f"{len(rows)} episodes from `{summary['run_dir']}`.", ""]
     page = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;font-size:13px}"
             "td,th{border:1px solid #bbb;padding:3px 6px}th{background:#eee}</style></head><body>",
-            f"<h1>{html.escape(title)}</h1><p>{len(rows)} episodes from <code>{html.escape(str(run_dir))}</code>.</p>"]  # fmt: skip
+            f"<h1>{html.escape(title)}</h1><p>{len(rows)} episodes from <code>{html.escape(summary['run_dir'])}</code>.</p>"]  # fmt: skip
     for caption, head, body in tables:
         md += [f"## {caption}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         md += ["| " + " | ".join(row) + " |" for row in body] + [""]

@@ -1,5 +1,5 @@
-"""Result tables in Markdown generated from a run's ``summary.json`` (``offroad-sim tables``), so that
-the docs and cards cannot drift from what was measured.
+"""Result tables in Markdown generated from the committed JSON of the run that measured them
+(``offroad-sim tables``), so that the docs and cards cannot drift from what was measured.
 
 A table is a marked block in a Markdown file::
 
@@ -7,10 +7,28 @@ A table is a marked block in a Markdown file::
     (generated: the provenance line and the table)
     <!-- /results -->
 
-The path is relative to the Markdown file. Options (all optional): ``stacks=`` and ``scenarios=``
-(comma-separated, in that order; default all), ``all=no`` (drop the rows over all scenarios),
-``columns=`` (comma-separated from :data:`COLUMNS`; default :data:`DEFAULT_COLUMNS`).
-``offroad-sim tables`` rewrites every block from its summary; ``--check`` only reports the blocks
+The path is relative to the Markdown file. The kind of table follows from the JSON's content, or
+from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit is an error):
+
+* ``driving``: a campaign's ``summary.json`` (it has ``groups``). Options: ``stacks=`` and
+  ``scenarios=`` (comma-separated, in that order; default all), ``all=no`` (drop the rows over all
+  scenarios), ``columns=`` (comma-separated from :data:`COLUMNS`; default :data:`DEFAULT_COLUMNS`).
+* ``seg_scenarios``: a per-scenario segmentation record such as ``policies/default/per_scenario.json``
+  (``scenarios: {name: {miou, iou: {class: IoU}, frames, labelled_pixels, ...}}``): one row per
+  scenario with its mIoU and per-class IoU (fractions, 0-1). Options: ``scenarios=``, ``classes=``
+  (comma-separated, in that order; default all), ``columns=`` (from :data:`SCENARIO_COLUMNS`, where
+  ``iou`` is one column per class; default :data:`DEFAULT_SCENARIO_COLUMNS`).
+* ``seg_classes``: a ``metrics.json`` written by ``offroad-sim eval-seg`` (it has ``per_class:
+  {class: {accuracy, iou, f1}}``): one row per class, in percent. Options: ``classes=``,
+  ``columns=`` (from :data:`CLASS_COLUMNS`; default all).
+
+Every table starts with a provenance line: what was measured, on which world seeds and frames,
+when and with which version, as far as the JSON records it (an optional top-level ``provenance``
+object with ``seeds`` ``{scenario: [first, stop, count]}``, ``measured`` (a date),
+``package_versions`` and ``backfilled``: where fields added afterwards came from). A segmentation
+line says so where the date or version is not recorded.
+
+``offroad-sim tables`` rewrites every block from its JSON; ``--check`` only reports the blocks
 that differ (exit 1), which is what the tests run.
 """
 
@@ -19,6 +37,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shlex
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,10 +47,16 @@ from offroad_sim.io import atomic_write
 
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
+KINDS = ("driving", "seg_scenarios", "seg_classes")
 
 
 def _f(x: float, digits: int = 2) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def _pct(x: float | None, digits: int = 1) -> str:
+    """A fraction (0-1) as a percentage with ``digits`` decimals; ``-`` where undefined."""
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100.0 * x:.{digits}f}"
 
 
 def _goals(g: dict) -> str:
@@ -62,17 +87,89 @@ COLUMNS: dict[str, tuple[str, Callable[[dict], str]]] = {
 }
 DEFAULT_COLUMNS = ("episodes", "goals", "km", "phantom", "collisions", "missed", "speed")
 
+# Per-scenario segmentation columns: header and cell from one scenario's entry. "iou" is not here:
+# it stands for one column per class (IoU, 2 decimals).
+SCENARIO_COLUMNS: dict[str, tuple[str, Callable[[dict], str]]] = {
+    "frames": ("frames", lambda e: str(e["frames"]) if e.get("frames") is not None else "-"),
+    "miou": ("mIoU", lambda e: f"**{_f(e.get('miou'), 3)}**"),
+    "iou": ("(IoU per class)", lambda e: ""),
+    "pixel_accuracy": ("pixel accuracy", lambda e: _f(e.get("pixel_accuracy"), 3)),
+    "ece": ("ECE (15 bins)", lambda e: _f(e.get("ece"), 4)),
+    "path_confidence": (
+        "path pixels > 99.7 % confidence, median %",
+        lambda e: _pct(e.get("path_confidence_above_99_7_median")),
+    ),
+}
+DEFAULT_SCENARIO_COLUMNS = ("miou", "iou")
+# Per-class columns of an eval-seg metrics.json: header and key in ``per_class[class]`` (percent, 1 decimal).
+CLASS_COLUMNS: dict[str, tuple[str, str]] = {
+    "accuracy": ("accuracy %", "accuracy"),
+    "iou": ("IoU %", "iou"),
+    "f1": ("F1 %", "f1"),
+}
+OPTIONS = {
+    "driving": ("stacks", "scenarios", "all", "columns"),
+    "seg_scenarios": ("scenarios", "classes", "columns"),
+    "seg_classes": ("classes", "columns"),
+}
+
 
 def _options(text: str, where: str) -> dict[str, str]:
+    """``key=value`` words of a block's marker, keys not yet checked (see :func:`_check_options`)."""
     out = {}
     for part in text.split():
         key, eq, value = part.partition("=")
-        if not eq or key not in ("stacks", "scenarios", "all", "columns"):
+        if not eq or key not in ("kind", *{k for keys in OPTIONS.values() for k in keys}):
             raise InputError(
-                f"{where}: results option {part!r}; allowed: stacks=, scenarios=, all=no, columns="
+                f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
+                "scenarios=, all=no, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
+                "classes=, columns= (seg_classes)"
             )
         out[key] = value
     return out
+
+
+def _check_options(options: dict[str, str], kind: str, where: str) -> None:
+    """Raises InputError for an option that ``kind`` tables do not take (naming those they take)."""
+    allowed = OPTIONS[kind]
+    for key in options:
+        if key != "kind" and key not in allowed:
+            raise InputError(
+                f"{where}: results option {key}= does not apply to a {kind} table; "
+                f"allowed: kind=, {', '.join(k + '=' for k in allowed)}"
+            )
+
+
+def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -> str:
+    """The kind of table (one of :data:`KINDS`) the JSON ``data`` of ``source`` gives.
+
+    Raises:
+        InputError: ``wanted`` is no kind, or the content fits no kind, or not ``wanted``.
+    """
+    if wanted is not None and wanted not in KINDS:
+        raise InputError(f"{where}: kind: {wanted!r} is not allowed; allowed: {', '.join(KINDS)}")
+    kind = None
+    if isinstance(data, dict) and "groups" in data and "stacks" in data:
+        kind = "driving"
+    elif isinstance(data, dict) and isinstance(data.get("scenarios"), dict) and data["scenarios"]:
+        if all(isinstance(e, dict) and "iou" in e for e in data["scenarios"].values()):
+            kind = "seg_scenarios"
+    elif isinstance(data, dict) and isinstance(data.get("per_class"), dict):
+        kind = "seg_classes"
+    if kind is None:
+        raise InputError(
+            f"{where}: {source} is none of: a campaign summary (groups, stacks), a per-scenario "
+            "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class)"
+        )
+    if wanted is not None and wanted != kind:
+        raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
+    return kind
+
+
+def _seed_ranges(seeds: dict[str, list[int]]) -> str:
+    """``{scenario: [first, stop, count]}`` as ``first-last`` ranges, with the count where seeds were skipped."""
+    ranges = sorted({(a, b, n) for a, b, n in seeds.values()})
+    return ", ".join(f"{a}-{b - 1}" + ("" if n == b - a else f" ({n} of them)") for a, b, n in ranges)
 
 
 def provenance_line(summary: dict[str, Any], stacks: list[str], source: str) -> str:
@@ -88,11 +185,8 @@ def provenance_line(summary: dict[str, Any], stacks: list[str], source: str) -> 
         parts.append("stack key " + ", ".join(keys) if keys else "stack key not recorded")
     else:
         parts.append("rig and stack key not recorded in this summary")
-    seeds = prov.get("seeds", {})
-    if seeds:
-        ranges = sorted({(a, b, n) for a, b, n in seeds.values()})
-        parts.append("world seeds " + ", ".join(f"{a}-{b - 1}" + ("" if n == b - a else f" ({n} of them)")
-                                               for a, b, n in ranges))  # fmt: skip
+    if prov.get("seeds"):
+        parts.append("world seeds " + _seed_ranges(prov["seeds"]))
     if prov.get("measured"):
         parts.append(f"measured {prov['measured']}")
     if prov.get("package_versions"):
@@ -102,8 +196,156 @@ def provenance_line(summary: dict[str, Any], stacks: list[str], source: str) -> 
     return "; ".join(parts) + "."
 
 
+def _when(prov: dict[str, Any]) -> list[str]:
+    """Date, version and backfill note of a segmentation record; says which of date and version are missing."""
+    missing = [name for name, key in (("date", "measured"), ("offroad-sim version", "package_versions"))
+               if not prov.get(key)]  # fmt: skip
+    parts = [f"measured {prov['measured']}"] if prov.get("measured") else []
+    if prov.get("package_versions"):
+        parts.append("offroad-sim " + ", ".join(prov["package_versions"]))
+    if missing:
+        parts.append(" and ".join(missing) + " not recorded in this file")
+    if prov.get("backfilled"):
+        parts.append(f"provenance {prov['backfilled']}")
+    return parts
+
+
+def _flag_values(commands: list[str], flag: str) -> list[str]:
+    """The distinct values of ``flag`` over shell command lines, in order of appearance."""
+    out: list[str] = []
+    for command in commands:
+        argv = shlex.split(command)
+        for i, arg in enumerate(argv[:-1]):
+            if arg == flag and argv[i + 1] not in out:
+                out.append(argv[i + 1])
+    return out
+
+
+def _count(entries: list[dict], key: str, unit: str) -> str | None:
+    """``"120 frames"`` where every entry has the same ``key``, ``"120-240 frames"`` where not; None if absent."""
+    values = sorted({e[key] for e in entries if e.get(key) is not None})
+    if not values:
+        return None
+    span = f"{values[0]:,}" if len(values) == 1 else f"{values[0]:,}-{values[-1]:,}"
+    return f"{span} {unit}"
+
+
+def scenario_provenance_line(record: dict[str, Any], scenarios: list[str], source: str) -> str:
+    """What was measured (eval-seg of which checkpoint, per scenario), seeds, frames and labelled
+    pixels per scenario, date and version of the rows shown."""
+    prov = record.get("provenance") or {}
+    entries = [record["scenarios"][s] for s in scenarios]
+    commands = [c for e in entries for c in e.get("commands", [])]
+    checkpoints = [prov["checkpoint"]] if prov.get("checkpoint") else _flag_values(commands, "--checkpoint")
+    what = (
+        "checkpoint " + ", ".join(f"`{c}`" for c in checkpoints) if checkpoints else "checkpoint not recorded"
+    )
+    parts = [f"Per-scenario segmentation, {what} ([{Path(source).name}]({source}))"]
+    seeds = {s: prov["seeds"][s] for s in scenarios if s in prov.get("seeds", {})}
+    if seeds:
+        parts.append("test world seeds " + _seed_ranges(seeds) + " per scenario")
+    else:
+        given = _flag_values(commands, "--seeds")
+        parts.append("data set `--seeds " + "`, `".join(given) + "`" if given else "world seeds not recorded")
+    counts = [c for c in (_count(entries, "frames", "frames"), _count(entries, "labelled_pixels",
+                                                                      "labelled pixels")) if c]  # fmt: skip
+    if counts:
+        parts.append(" and ".join(counts) + " per scenario")
+    return "; ".join(parts + _when(prov)) + "."
+
+
+def class_provenance_line(metrics: dict[str, Any], source: str) -> str:
+    """What was measured (eval-seg of which checkpoint on which split), seeds, frames, labelled
+    pixels, date and version of an eval-seg ``metrics.json``."""
+    prov = metrics.get("provenance") or {}
+    checkpoint = prov.get("checkpoint") or metrics.get("checkpoint")
+    what = f"checkpoint `{checkpoint}`" if checkpoint else "checkpoint not recorded"
+    split = f" on split `{metrics['split']}`" if metrics.get("split") else ""
+    parts = [f"Segmentation, {what}{split} ([{Path(source).name}]({source}))"]
+    parts.append(
+        "world seeds " + _seed_ranges(prov["seeds"]) if prov.get("seeds") else "world seeds not recorded"
+    )
+    counts = [c for c in (_count([metrics], "num_images", "frames"),
+                          _count([metrics], "labelled_pixels", "labelled pixels")) if c]  # fmt: skip
+    if counts:
+        parts.append(", ".join(counts) + (f" ({metrics['class_set']})" if metrics.get("class_set") else ""))
+    return "; ".join(parts + _when(prov)) + "."
+
+
+def _names(options: dict[str, str], key: str, have: list[str], source: str, where: str) -> list[str]:
+    """The comma-separated names of option ``key`` (default ``have``), each checked against ``have``."""
+    names = options[key].split(",") if options.get(key) else list(have)
+    for n in names:
+        if n not in have:
+            raise InputError(f"{where}: {key}: {n!r} is not in {source}; it has {', '.join(have)}")
+    return names
+
+
+def _columns(options: dict[str, str], allowed: dict, default: tuple[str, ...], where: str) -> list[str]:
+    """The ``columns=`` option (default ``default``), each checked against ``allowed``."""
+    columns = options["columns"].split(",") if options.get("columns") else list(default)
+    for c in columns:
+        if c not in allowed:
+            raise InputError(f"{where}: columns: {c!r} is not allowed; allowed: {', '.join(allowed)}")
+    return columns
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return [
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *("| " + " | ".join(r) + " |" for r in rows),
+    ]
+
+
+def render_scenarios(
+    record: dict[str, Any], options: dict[str, str], source: str, where: str = "table"
+) -> str:
+    """The Markdown of a per-scenario segmentation block: provenance line, blank line, one row per
+    scenario (mIoU bold, 3 decimals; IoU per class, 2 decimals; fractions 0-1), newline.
+
+    Raises:
+        InputError: a scenario, class or column the record or :data:`SCENARIO_COLUMNS` does not have.
+    """
+    scenarios = _names(options, "scenarios", list(record["scenarios"]), source, where)
+    have: list[str] = []
+    for entry in record["scenarios"].values():
+        have += [c for c in entry["iou"] if c not in have]
+    classes = _names(options, "classes", have, source, where)
+    columns = _columns(options, SCENARIO_COLUMNS, DEFAULT_SCENARIO_COLUMNS, where)
+    head = ["scenario"]
+    for c in columns:
+        head += classes if c == "iou" else [SCENARIO_COLUMNS[c][0]]
+    rows = []
+    for s in scenarios:
+        e, row = record["scenarios"][s], [s]
+        for c in columns:
+            row += [_f(e["iou"].get(k)) for k in classes] if c == "iou" else [SCENARIO_COLUMNS[c][1](e)]
+        rows.append(row)
+    lines = [scenario_provenance_line(record, scenarios, source), "", *_table(head, rows)]
+    return "\n".join(lines) + "\n"
+
+
+def render_classes(
+    metrics: dict[str, Any], options: dict[str, str], source: str, where: str = "table"
+) -> str:
+    """The Markdown of a per-class segmentation block: provenance line, blank line, one row per class
+    (accuracy, IoU and F1 in percent, 1 decimal; ``-`` where undefined), newline.
+
+    Raises:
+        InputError: a class or column the metrics or :data:`CLASS_COLUMNS` does not have.
+    """
+    per_class = metrics["per_class"]
+    classes = _names(options, "classes", list(per_class), source, where)
+    columns = _columns(options, CLASS_COLUMNS, tuple(CLASS_COLUMNS), where)
+    head = ["class", *(CLASS_COLUMNS[c][0] for c in columns)]
+    rows = [[k, *(_pct(per_class[k].get(CLASS_COLUMNS[c][1])) for c in columns)] for k in classes]
+    lines = [class_provenance_line(metrics, source), "", *_table(head, rows)]
+    return "\n".join(lines) + "\n"
+
+
 def render(summary: dict[str, Any], options: dict[str, str], source: str, where: str = "table") -> str:
-    """The Markdown of one block (provenance line, blank line, table, newline).
+    """The Markdown of one driving block (provenance line, blank line, table, newline).
 
     Raises:
         InputError: a stack, scenario or column the summary or :data:`COLUMNS` does not have.
@@ -112,10 +354,7 @@ def render(summary: dict[str, Any], options: dict[str, str], source: str, where:
     scenarios = options["scenarios"].split(",") if options.get("scenarios") else list(summary["scenarios"])
     if options.get("all", "yes") != "no":
         scenarios.append(ALL)
-    columns = options["columns"].split(",") if options.get("columns") else list(DEFAULT_COLUMNS)
-    for c in columns:
-        if c not in COLUMNS:
-            raise InputError(f"{where}: columns: {c!r} is not allowed; allowed: {', '.join(COLUMNS)}")
+    columns = _columns(options, COLUMNS, DEFAULT_COLUMNS, where)
     index = {(g["stack"], g["scenario"]): g for g in summary["groups"]}
     for s in stacks:
         if s not in summary["stacks"]:
@@ -123,8 +362,7 @@ def render(summary: dict[str, Any], options: dict[str, str], source: str, where:
                 f"{where}: stacks: {s!r} is not in {source}; it has {', '.join(summary['stacks'])}"
             )
     head = ["stack", "scenario", *(COLUMNS[c][0] for c in columns)]
-    lines = [provenance_line(summary, stacks, source), "", "| " + " | ".join(head) + " |",
-             "|" + "---|" * len(head)]  # fmt: skip
+    rows = []
     for stack in stacks:
         for scenario in scenarios:
             g = index.get((stack, scenario))
@@ -132,8 +370,35 @@ def render(summary: dict[str, Any], options: dict[str, str], source: str, where:
                 if scenario != ALL:
                     raise InputError(f"{where}: no rows for stack {stack!r} on {scenario!r} in {source}")
                 continue
-            lines.append("| " + " | ".join([stack, scenario, *(COLUMNS[c][1](g) for c in columns)]) + " |")
+            rows.append([stack, scenario, *(COLUMNS[c][1](g) for c in columns)])
+    lines = [provenance_line(summary, stacks, source), "", *_table(head, rows)]
     return "\n".join(lines) + "\n"
+
+
+RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes}
+
+
+def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
+    """The Markdown of one block of any kind: the kind from ``options["kind"]`` or the content.
+
+    Raises:
+        InputError: the content fits no kind (or not the one asked), or an option, name or column is wrong.
+    """
+    kind = source_kind(data, source, where, options.get("kind"))
+    _check_options(options, kind, where)
+    return RENDERERS[kind](data, {k: v for k, v in options.items() if k != "kind"}, source, where)
+
+
+def _load(markdown: Path, name: str, where: str) -> Any:
+    """The JSON that a block of ``markdown`` names (``name``, relative to the file); InputError naming
+    it where it is missing or no JSON."""
+    src = (markdown.parent / name).resolve()
+    if not src.is_file():
+        raise InputError(f"{where}: {name} does not exist (relative to {markdown.parent})")
+    try:
+        return json.loads(src.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise InputError(f"{where}: {name} is not JSON: {e}") from None
 
 
 def regenerate(markdown: Path) -> tuple[str, int]:
@@ -145,11 +410,8 @@ def regenerate(markdown: Path) -> tuple[str, int]:
         nonlocal count
         count += 1
         where = f"{markdown}: results block {count}"
-        src = (markdown.parent / m.group("src")).resolve()
-        if not src.is_file():
-            raise InputError(f"{where}: {m.group('src')} does not exist (relative to {markdown.parent})")
-        summary = json.loads(src.read_text())
-        body = render(summary, _options(m.group("opts"), where), m.group("src"), where)
+        data = _load(markdown, m.group("src"), where)
+        body = render_block(data, _options(m.group("opts"), where), m.group("src"), where)
         return m.group(1) + body + m.group(5)
 
     return BLOCK.sub(one, text), count

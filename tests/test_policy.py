@@ -357,10 +357,13 @@ def test_train_policy_cli_end_to_end_and_resume(tmp_path, capsys):
             "--dagger-hazard-weight", "2", "--seeds", "0:4",
             "--eval-seeds", "10:11", "--bc-episodes", "1", "--bc-epochs", "1", "--timesteps", "256",
             "--n-envs", "1", "--eval-every", "0", "--checkpoint-every", "128", "--size-px", "16",
-            "--workers", "1", "--out", str(out)]  # fmt: skip
+            "--workers", "1", "--depth", "--bc-brake-weight", "3", "--bc-anchor-batches", "2",
+            "--out", str(out)]  # fmt: skip
     assert main(args) == 0
     meta = json.loads((out / "policy.json").read_text())
     assert meta["algorithm"] == "ppo" and meta["observation"]["size_px"] == 16
+    assert meta["observation"]["depth"] is True and "depth" in load_policy(out).spec.space().spaces
+    assert meta["bc_brake_weight"] == 3 and meta["bc_anchor_batches"] == 2
     assert meta["mix"] == {"trail_easy": 1.0, "cases": 1.0} and meta["scenarios"] == ["trail_easy"]
     assert meta["reward"] == "shaped" and meta["shaping"] == StopShaping().to_dict()
     assert meta["training"]["env_steps"] >= 256 and meta["training"]["demo_steps"] > 0

@@ -298,3 +298,45 @@ def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
         fitted[name] = float(mean[0, 1].detach())
     assert fitted["plain"] == pytest.approx(0.5, abs=0.15)  # (3 x 1 + 1 x -1) / 4
     assert fitted["weighted"] == pytest.approx(-0.5, abs=0.15)  # (3 x 1 + 9 x -1) / 12
+
+
+def test_the_cloning_anchor_pulls_the_policy_towards_the_demonstrations(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    import offroad_sim
+    from offroad_sim.learn.imitation import Demonstrations, action_mse
+    from offroad_sim.learn.train import CloningAnchor, TrainConfig
+
+    spec = ObservationSpec(16, 1)
+
+    class Blank(gym.Env):
+        observation_space = spec.space()
+        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+
+    n = 64
+    obs = {"labels": np.full((n, 1, 16, 16), 2, np.uint8), "state": np.zeros((n, 4), np.float32)}
+    actions = np.tile(np.array([[0.0, -1.0]], np.float32), (n, 1))  # the expert brakes
+    (tmp_path / "demos").mkdir()
+    Demonstrations(obs, actions, np.zeros(n, np.float32), np.zeros(n, np.int32)).save(
+        tmp_path / "demos" / "round_0.npz"
+    )
+    cfg = TrainConfig(out=tmp_path, bc_episodes=1, bc_anchor_batches=20, spec=spec)
+    model = PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32, batch_size=32,
+                seed=0, device="cpu")  # fmt: skip
+    anchor = CloningAnchor(cfg, model)
+    demos = anchor.cloner.demos
+    before = action_mse(model, demos, np.arange(n))
+    value_before = model.policy.value_net.weight.detach().clone()
+    for _ in range(5):
+        anchor.step()
+    assert action_mse(model, demos, np.arange(n)) < 0.5 * before
+    assert torch_equal(value_before, model.policy.value_net.weight)  # the value head is left to RL
+    with pytest.raises(InputError, match="--bc-anchor-batches: needs --bc-episodes"):
+        TrainConfig(out=tmp_path, bc_anchor_batches=2)
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return bool(torch.equal(a, b))

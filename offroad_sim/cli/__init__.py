@@ -438,6 +438,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="behaviour cloning: weight of the pairs where the expert brakes now or within the next second",
     )
+    p.add_argument(
+        "--bc-anchor-batches",
+        type=_non_negative_int,
+        default=0,
+        help="PPO: minibatches of behaviour cloning on the demonstrations after each update (0: none)",
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="demonstration worker processes")
     p.add_argument(
         "--segmentation",

@@ -228,13 +228,42 @@ def brake_weights(demos: Demonstrations, weight: float, horizon: int = BRAKE_HOR
     return np.where(soon, np.float32(weight), np.float32(1.0)).astype(np.float32)
 
 
+class Cloner:
+    """Minibatch steps of (weighted) behaviour cloning on ``demos``: the policy's mean action fitted
+    to the expert's by MSE, weighted per pair by ``weights`` (e.g. :func:`brake_weights`), and for
+    PPO its value to the returns (``value_coef``). Its own Adam optimizer; ``log_std`` is left alone.
+    """
+
+    def __init__(self, model, demos: Demonstrations, *, lr: float = 3e-4, value_coef: float = 0.05,
+                 weights: np.ndarray | None = None) -> None:  # fmt: skip
+        self.model, self.demos, self.value_coef = model, demos, value_coef
+        self.actions = torch.as_tensor(demos.actions)
+        self.returns = torch.as_tensor(demos.returns)
+        self.weights = torch.as_tensor(np.ones(len(demos), np.float32) if weights is None else weights)
+        self.params = [p for n, p in model.policy.named_parameters() if n != "log_std"]
+        self.opt = torch.optim.Adam(self.params, lr=lr)
+
+    def step(self, idx: np.ndarray) -> tuple[float, float]:
+        """One gradient step on the pairs ``idx``; returns their (unweighted action MSE, value MSE)."""
+        mean, value = _predict(self.model, _tensors(self.demos.obs, idx))
+        sq = (mean - self.actions[idx]) ** 2
+        fit = torch.mean(self.weights[idx, None] * sq) / torch.mean(self.weights[idx])
+        v_loss = torch.mean((value - self.returns[idx]) ** 2) if value is not None else torch.zeros(())
+        loss = fit + self.value_coef * v_loss if self.value_coef else fit
+        self.opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.params, 1.0)
+        self.opt.step()
+        return float(torch.mean(sq).item()), float(v_loss.item())
+
+
 def behaviour_clone(
     model, demos: Demonstrations, *, epochs: int = 10, batch_size: int = 256, lr: float = 3e-4,
     value_coef: float = 0.05, val_fraction: float = 0.1, seed: int = 0, progress: bool = True,
     weights: np.ndarray | None = None,
 ) -> list[dict[str, float]]:  # fmt: skip
     """Fits the policy's mean action to the expert's (MSE, weighted per pair by ``weights`` if given,
-    e.g. :func:`brake_weights`) and, for PPO, its value to the returns.
+    e.g. :func:`brake_weights`) and, for PPO, its value to the returns (:class:`Cloner`).
 
     Episodes are split into train and validation (``val_fraction``); returns per epoch
     ``{"epoch", "train_action_mse", "val_action_mse", "train_value_mse"}`` (the MSEs unweighted).
@@ -249,34 +278,20 @@ def behaviour_clone(
     )
     is_val = np.isin(demos.episode, val_eps)
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
-    actions = torch.as_tensor(demos.actions)
-    returns = torch.as_tensor(demos.returns)
-    pair_w = torch.as_tensor(np.ones(len(demos), np.float32) if weights is None else weights)
-    policy = model.policy
-    params = [p for n, p in policy.named_parameters() if n != "log_std"]
-    opt = torch.optim.Adam(params, lr=lr)
+    cloner = Cloner(model, demos, lr=lr, value_coef=value_coef, weights=weights)
     history = []
-    policy.set_training_mode(True)
+    model.policy.set_training_mode(True)
     for epoch in tqdm(range(epochs), desc="behaviour cloning", unit="epoch", disable=not progress):
         order = rng.permutation(train_idx)
         a_sum = v_sum = 0.0
         for start in range(0, len(order), batch_size):
             idx = order[start : start + batch_size]
-            mean, value = _predict(model, _tensors(demos.obs, idx))
-            sq = (mean - actions[idx]) ** 2
-            a_loss = torch.mean(sq)
-            fit = torch.mean(pair_w[idx, None] * sq) / torch.mean(pair_w[idx])
-            v_loss = torch.mean((value - returns[idx]) ** 2) if value is not None else torch.zeros(())
-            loss = fit + value_coef * v_loss
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, 1.0)
-            opt.step()
-            a_sum += a_loss.item() * len(idx)
-            v_sum += v_loss.item() * len(idx)
+            a_loss, v_loss = cloner.step(idx)
+            a_sum += a_loss * len(idx)
+            v_sum += v_loss * len(idx)
         history.append({"epoch": epoch + 1, "train_action_mse": a_sum / max(len(train_idx), 1),
                         "val_action_mse": action_mse(model, demos, val_idx), "train_value_mse": v_sum / max(len(train_idx), 1)})  # fmt: skip
-    policy.set_training_mode(False)
+    model.policy.set_training_mode(False)
     return history
 
 

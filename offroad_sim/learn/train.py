@@ -47,7 +47,7 @@ from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
 from offroad_sim.io import save_figure, write_json
 from offroad_sim.learn.features import policy_kwargs
-from offroad_sim.learn.imitation import Demonstrations, behaviour_clone, brake_weights, collect
+from offroad_sim.learn.imitation import Cloner, Demonstrations, behaviour_clone, brake_weights, collect
 from offroad_sim.learn.mix import STOP_PATIENCE_S, ScenarioMix, draw_episode
 from offroad_sim.learn.policy import (
     ALGORITHMS,
@@ -98,7 +98,10 @@ class TrainConfig:
     rig: str = "ideal"
     stop_patience_s: float = STOP_PATIENCE_S
     dagger_hazard_weight: float = 1.0
-    bc_brake_weight: float = 1.0  # cloning weight of the pairs within BRAKE_HORIZON_S before an expert brake
+    bc_brake_weight: float = (
+        1.0  # cloning weight of the pairs within BRAKE_HORIZON_STEPS before an expert brake
+    )
+    bc_anchor_batches: int = 0  # PPO: cloning minibatches on the demonstrations after each PPO update
     eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
     critic_warmup_steps: int = 0  # PPO: RL steps with the actor frozen, the value head learning alone
 
@@ -118,10 +121,12 @@ class TrainConfig:
         c, d = self.eval_seeds
         if max(a, c) < min(b, d):
             raise InputError(f"--eval-seeds {c}:{d} overlap the training --seeds {a}:{b}")
-        for name in ("timesteps", "bc_episodes", "dagger_rounds", "bc_epochs"):
+        for name in ("timesteps", "bc_episodes", "dagger_rounds", "bc_epochs", "bc_anchor_batches"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise InputError(f"--{name.replace('_', '-')}: expected a whole number >= 0, got {v!r}")
+        if self.bc_anchor_batches and not self.bc_episodes:
+            raise InputError("--bc-anchor-batches: needs --bc-episodes > 0 (it clones the demonstrations)")
         if self.dagger_rounds and not self.bc_episodes:
             raise InputError("--dagger-rounds: needs --bc-episodes > 0 (DAgger starts from a cloned policy)")
         if self.n_envs < 1:
@@ -190,6 +195,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
         "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
         "bc_brake_weight": cfg.bc_brake_weight,
+        "bc_anchor_batches": cfg.bc_anchor_batches,
         "training": {k: state.get(k) for k in ("env_steps", "demo_steps", "wall_s", "cpu_s", "bc")},
         "metrics": metrics or {},
         "command": cfg.command,
@@ -316,16 +322,45 @@ def demo_entries(mix: ScenarioMix, seeds: tuple[int, int], n: int, seed: int) ->
     return out
 
 
-def _callback(cfg: TrainConfig, state: _State, total: int):
+class CloningAnchor:
+    """Keeps PPO near the demonstrations: ``batches`` minibatches of (brake-weighted) behaviour
+    cloning on every demonstration round of the run after each PPO update (the actor only; the value
+    head keeps learning the RL returns). Without it PPO unlearned the cloned stops in every run."""
+
+    def __init__(self, cfg: TrainConfig, model) -> None:
+        rounds = sorted((cfg.out / "demos").glob("round_*.npz"))
+        if not rounds:
+            raise InputError(f"--bc-anchor-batches: {cfg.out / 'demos'} holds no demonstrations")
+        demos = Demonstrations.concat([Demonstrations.load(p) for p in rounds])
+        weights = brake_weights(demos, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
+        self.cloner = Cloner(model, demos, lr=PPO_CONFIG["learning_rate"], value_coef=0.0, weights=weights)
+        self.batches, self.size = cfg.bc_anchor_batches, PPO_CONFIG["batch_size"]
+        self.rng = np.random.default_rng(cfg.seed + 7919)
+
+    def step(self) -> float:
+        """Runs the minibatches; returns their mean (unweighted) action MSE."""
+        n = len(self.cloner.demos)
+        losses = [self.cloner.step(self.rng.integers(0, n, self.size))[0] for _ in range(self.batches)]
+        return float(np.mean(losses))
+
+
+def _callback(cfg: TrainConfig, state: _State, total: int, anchor: CloningAnchor | None = None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Periodic(BaseCallback):
-        """Progress bar, atomic checkpoints and held-out evaluations (logged to TensorBoard)."""
+        """Progress bar, atomic checkpoints, held-out evaluations (logged to TensorBoard) and the
+        cloning anchor after each PPO update."""
 
         def _on_training_start(self) -> None:
             self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{cfg.algo} training", unit="step",
                             disable=not cfg.progress, mininterval=1.0)  # fmt: skip
             self.last_ckpt = self.last_eval = self.num_timesteps
+            self.updated = False  # a rollout starts after each PPO update but the first
+
+        def _on_rollout_start(self) -> None:
+            if anchor is not None and self.updated:
+                self.logger.record("train/anchor_action_mse", anchor.step())
+            self.updated = True
 
         def _on_step(self) -> bool:
             self.bar.update(self.model.n_envs)
@@ -403,7 +438,8 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                        **({"perception_config": cfg.perception_config} if cfg.perception_config else {}), "mix": cfg.mix.to_dict(),
                        "reward": cfg.reward, "rig": cfg.rig,
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
-                       "bc_brake_weight": cfg.bc_brake_weight, "seed": cfg.seed}, command=cfg.command)  # fmt: skip
+                       "bc_brake_weight": cfg.bc_brake_weight, "bc_anchor_batches": cfg.bc_anchor_batches,
+                       "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)
     venv = make_vec_env(cfg, batched=cfg.batched_segmentation)
     try:
@@ -425,7 +461,8 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                             tb_log_name=cfg.algo)  # fmt: skip
         remaining = max(0, cfg.timesteps - int(model.num_timesteps))
         if remaining:
-            model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,
+            anchor = CloningAnchor(cfg, model) if cfg.bc_anchor_batches and cfg.algo == "ppo" else None
+            model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps, anchor), reset_num_timesteps=False,
                         tb_log_name=cfg.algo)  # fmt: skip
         state.save(env_steps=int(model.num_timesteps))
     finally:

@@ -340,3 +340,17 @@ def torch_equal(a, b) -> bool:
     import torch
 
     return bool(torch.equal(a, b))
+
+
+def test_light_brakes_are_cloned_as_coasting_and_real_brakes_kept():
+    from offroad_sim.learn.imitation import coast_light_brakes
+    from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
+
+    actions = np.array([[0.1, -0.05], [0.0, -0.099], [0.0, BRAKE_COMMAND_THRESHOLD], [0.2, -0.8], [0.0, 0.6]],
+                       np.float32)  # fmt: skip
+    out = coast_light_brakes(actions)
+    np.testing.assert_array_equal(
+        out[:, 1], np.array([0.0, 0.0, BRAKE_COMMAND_THRESHOLD, -0.8, 0.6], np.float32)
+    )
+    np.testing.assert_array_equal(out[:, 0], actions[:, 0])  # steering untouched
+    assert actions[0, 1] == np.float32(-0.05)  # a copy

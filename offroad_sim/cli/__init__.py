@@ -444,6 +444,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=0,
         help="PPO: minibatches of behaviour cloning on the demonstrations after each update (0: none)",
     )
+    p.add_argument(
+        "--bc-coast",
+        action="store_true",
+        help="behaviour cloning: the pilot's light brakes (above the -0.1 onset threshold) as coasting",
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="demonstration worker processes")
     p.add_argument(
         "--segmentation",

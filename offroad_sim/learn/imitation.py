@@ -32,10 +32,25 @@ from offroad_sim.envs.segmentation_obs import (
 from offroad_sim.io import atomic_write
 from offroad_sim.learn.policy import LoadedPolicy, load_policy
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
+from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
 
 GAMMA = 0.99  # discount of the value targets (PPO's default)
 BRAKE_HORIZON_STEPS = 10  # 1 s at the env's 10 Hz control rate: the approach before an expert brake
 BRAKE_BELOW = -0.2  # an expert throttle_brake below this is a brake
+
+
+def coast_light_brakes(actions: np.ndarray) -> np.ndarray:
+    """Expert actions with the light brakes (``throttle_brake`` in (BRAKE_COMMAND_THRESHOLD, 0):
+    the pilot holding its speed, never a braking onset) replaced by coasting (0).
+
+    The pilot's commands are bimodal: a quarter of its pairs are such light brakes, its real brakes
+    are -0.5 or harder. A clone regressing onto -0.05 crosses the onset threshold (-0.1) with small
+    errors, and each crossing is a phantom brake; onto 0 it has the whole margin.
+    """
+    out = np.array(actions, np.float32, copy=True)
+    light = (out[:, 1] < 0.0) & (out[:, 1] > BRAKE_COMMAND_THRESHOLD)
+    out[light, 1] = 0.0
+    return out
 
 
 def expert_stack(rig: str = "ideal") -> Stack:
@@ -231,13 +246,14 @@ def brake_weights(demos: Demonstrations, weight: float, horizon: int = BRAKE_HOR
 class Cloner:
     """Minibatch steps of (weighted) behaviour cloning on ``demos``: the policy's mean action fitted
     to the expert's by MSE, weighted per pair by ``weights`` (e.g. :func:`brake_weights`), and for
-    PPO its value to the returns (``value_coef``). Its own Adam optimizer; ``log_std`` is left alone.
+    PPO its value to the returns (``value_coef``). With ``coast``, the targets are
+    :func:`coast_light_brakes`. Its own Adam optimizer; ``log_std`` is left alone.
     """
 
     def __init__(self, model, demos: Demonstrations, *, lr: float = 3e-4, value_coef: float = 0.05,
-                 weights: np.ndarray | None = None) -> None:  # fmt: skip
+                 weights: np.ndarray | None = None, coast: bool = False) -> None:  # fmt: skip
         self.model, self.demos, self.value_coef = model, demos, value_coef
-        self.actions = torch.as_tensor(demos.actions)
+        self.actions = torch.as_tensor(coast_light_brakes(demos.actions) if coast else demos.actions)
         self.returns = torch.as_tensor(demos.returns)
         self.weights = torch.as_tensor(np.ones(len(demos), np.float32) if weights is None else weights)
         self.params = [p for n, p in model.policy.named_parameters() if n != "log_std"]
@@ -260,10 +276,11 @@ class Cloner:
 def behaviour_clone(
     model, demos: Demonstrations, *, epochs: int = 10, batch_size: int = 256, lr: float = 3e-4,
     value_coef: float = 0.05, val_fraction: float = 0.1, seed: int = 0, progress: bool = True,
-    weights: np.ndarray | None = None,
+    weights: np.ndarray | None = None, coast: bool = False,
 ) -> list[dict[str, float]]:  # fmt: skip
     """Fits the policy's mean action to the expert's (MSE, weighted per pair by ``weights`` if given,
-    e.g. :func:`brake_weights`) and, for PPO, its value to the returns (:class:`Cloner`).
+    e.g. :func:`brake_weights`; light brakes as coasting with ``coast``) and, for PPO, its value to
+    the returns (:class:`Cloner`).
 
     Episodes are split into train and validation (``val_fraction``); returns per epoch
     ``{"epoch", "train_action_mse", "val_action_mse", "train_value_mse"}`` (the MSEs unweighted).
@@ -278,7 +295,7 @@ def behaviour_clone(
     )
     is_val = np.isin(demos.episode, val_eps)
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
-    cloner = Cloner(model, demos, lr=lr, value_coef=value_coef, weights=weights)
+    cloner = Cloner(model, demos, lr=lr, value_coef=value_coef, weights=weights, coast=coast)
     history = []
     model.policy.set_training_mode(True)
     for epoch in tqdm(range(epochs), desc="behaviour cloning", unit="epoch", disable=not progress):

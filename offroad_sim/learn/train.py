@@ -102,6 +102,7 @@ class TrainConfig:
         1.0  # cloning weight of the pairs within BRAKE_HORIZON_STEPS before an expert brake
     )
     bc_anchor_batches: int = 0  # PPO: cloning minibatches on the demonstrations after each PPO update
+    bc_coast: bool = False  # clone the pilot's light brakes as coasting (imitation.coast_light_brakes)
     eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
     critic_warmup_steps: int = 0  # PPO: RL steps with the actor frozen, the value head learning alone
 
@@ -196,6 +197,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
         "bc_brake_weight": cfg.bc_brake_weight,
         "bc_anchor_batches": cfg.bc_anchor_batches,
+        "bc_coast": cfg.bc_coast,
         "training": {k: state.get(k) for k in ("env_steps", "demo_steps", "wall_s", "cpu_s", "bc")},
         "metrics": metrics or {},
         "command": cfg.command,
@@ -298,7 +300,7 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
         data = Demonstrations.concat(rounds)
         weights = brake_weights(data, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
         history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress,
-                                  weights=weights)  # fmt: skip
+                                  weights=weights, coast=cfg.bc_coast)  # fmt: skip
         last = k == cfg.dagger_rounds  # only the final cloned policy is evaluated (it is what RL starts from)
         metrics = evaluate(model, cfg, progress=cfg.progress) if last else None
         bc = {"rounds": k + 1, "pairs": len(data), "history": history, **({"eval": metrics} if last else {})}
@@ -333,7 +335,8 @@ class CloningAnchor:
             raise InputError(f"--bc-anchor-batches: {cfg.out / 'demos'} holds no demonstrations")
         demos = Demonstrations.concat([Demonstrations.load(p) for p in rounds])
         weights = brake_weights(demos, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
-        self.cloner = Cloner(model, demos, lr=PPO_CONFIG["learning_rate"], value_coef=0.0, weights=weights)
+        self.cloner = Cloner(model, demos, lr=PPO_CONFIG["learning_rate"], value_coef=0.0, weights=weights,
+                             coast=cfg.bc_coast)  # fmt: skip
         self.batches, self.size = cfg.bc_anchor_batches, PPO_CONFIG["batch_size"]
         self.rng = np.random.default_rng(cfg.seed + 7919)
 
@@ -439,7 +442,7 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                        "reward": cfg.reward, "rig": cfg.rig,
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
                        "bc_brake_weight": cfg.bc_brake_weight, "bc_anchor_batches": cfg.bc_anchor_batches,
-                       "seed": cfg.seed}, command=cfg.command)  # fmt: skip
+                       "bc_coast": cfg.bc_coast, "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)
     venv = make_vec_env(cfg, batched=cfg.batched_segmentation)
     try:

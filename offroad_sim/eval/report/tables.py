@@ -21,6 +21,9 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
 * ``seg_classes``: a ``metrics.json`` written by ``offroad-sim eval-seg`` (it has ``per_class:
   {class: {accuracy, iou, f1}}``): one row per class, in percent. Options: ``classes=``,
   ``columns=`` (from :data:`CLASS_COLUMNS`; default all).
+* ``suite``: one or more ``results.json`` of ``offroad-sim regress`` (a suite baseline), the paths
+  separated by commas: one row per file with its stack, cases passed, false activations and missed
+  stops (Wilson 95 %) and the failed cases. No options.
 
 Every table starts with a provenance line: what was measured, on which world seeds and frames,
 when and with which version, as far as the JSON records it (an optional top-level ``provenance``
@@ -47,7 +50,7 @@ from offroad_sim.io import atomic_write
 
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
-KINDS = ("driving", "seg_scenarios", "seg_classes")
+KINDS = ("driving", "seg_scenarios", "seg_classes", "suite")
 
 
 def _f(x: float, digits: int = 2) -> str:
@@ -111,6 +114,7 @@ OPTIONS = {
     "driving": ("stacks", "scenarios", "all", "columns"),
     "seg_scenarios": ("scenarios", "classes", "columns"),
     "seg_classes": ("classes", "columns"),
+    "suite": (),
 }
 
 
@@ -149,7 +153,11 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
     if wanted is not None and wanted not in KINDS:
         raise InputError(f"{where}: kind: {wanted!r} is not allowed; allowed: {', '.join(KINDS)}")
     kind = None
-    if isinstance(data, dict) and "groups" in data and "stacks" in data:
+    if isinstance(data, list) or (isinstance(data, dict) and "suite" in data and "summary" in data):
+        parts = data if isinstance(data, list) else [data]
+        if parts and all(isinstance(d, dict) and "suite" in d and "summary" in d for d in parts):
+            kind = "suite"
+    elif isinstance(data, dict) and "groups" in data and "stacks" in data:
         kind = "driving"
     elif isinstance(data, dict) and isinstance(data.get("scenarios"), dict) and data["scenarios"]:
         if all(isinstance(e, dict) and "iou" in e for e in data["scenarios"].values()):
@@ -159,7 +167,8 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
     if kind is None:
         raise InputError(
             f"{where}: {source} is none of: a campaign summary (groups, stacks), a per-scenario "
-            "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class)"
+            "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class), "
+            "suite results (suite, summary; several separated by commas)"
         )
     if wanted is not None and wanted != kind:
         raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
@@ -375,7 +384,51 @@ def render(summary: dict[str, Any], options: dict[str, str], source: str, where:
     return "\n".join(lines) + "\n"
 
 
-RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes}
+def _stack_words(stack: dict[str, Any]) -> str:
+    """A suite stack in a few words: its name, perception, policy and shield, rig and rise gate."""
+    words = [f"`{stack.get('name')}`", f"perception `{stack.get('perception')}`"]
+    if stack.get("policy"):
+        words.append(f"policy `{stack['policy']}`" + (" + shield" if stack.get("shield") else ""))
+    words.append(f"rig `{stack.get('rig') or 'ideal'}`")
+    gate = stack.get("hazard_needs_rise")
+    if gate is None:  # the stack default: on where the rig measures depth, off with exact depth
+        gate = (stack.get("rig") or "ideal") != "ideal"
+    words.append("rise gate " + ("on" if gate else "off"))
+    return ", ".join(words)
+
+
+def _share(part: dict[str, Any]) -> str:
+    lo, hi = part["wilson_95"]
+    return f"{part['failed']}/{part['cases']} ({_f(lo)}-{_f(hi)})"
+
+
+def render_suite(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
+    """Suite results (one ``results.json`` or a list of them, from the comma-separated ``source``):
+    a provenance line and one row per file."""
+    parts, names = (data if isinstance(data, list) else [data]), source.split(",")
+    links = ", ".join(f"[{Path(n).name}]({n})" for n in names)
+    suites = sorted({d["suite"] for d in parts})
+    versions = sorted({str(d.get("package_version")) for d in parts})
+    keys = ", ".join(f"`{d['stack'].get('key') or 'not recorded'}`" for d in parts)
+    line = (f"Suite {', '.join(f'`{x}`' for x in suites)} ({links}); stack keys {keys}; "
+            f"offroad-sim {', '.join(versions)}; measurement date not recorded in these files.")  # fmt: skip
+    rows = []
+    for name, d in zip(names, parts, strict=True):
+        sm = d["summary"]
+        failed = ", ".join(f"`{c}`" for c in sm.get("failed_ids", [])) or "-"
+        timing = d.get("timing") or {}
+        wall = (
+            f"{timing['wall_s']:.0f} s, {timing.get('workers', '?')} workers" if timing.get("wall_s") else "-"
+        )
+        rows.append([f"`{Path(name).name}`", _stack_words(d["stack"]), f"{sm['passed']}/{sm['cases']}",
+                     _share(sm["no_brake"]), _share(sm["stop"]), failed, wall])  # fmt: skip
+    head = ["file", "stack", "passed", "false activations (Wilson 95 %)", "missed stops (Wilson 95 %)",
+            "failed cases", "wall time"]  # fmt: skip
+    return "\n".join([line, "", *_table(head, rows)]) + "\n"
+
+
+RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes,
+             "suite": render_suite}  # fmt: skip
 
 
 def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
@@ -410,7 +463,12 @@ def regenerate(markdown: Path) -> tuple[str, int]:
         nonlocal count
         count += 1
         where = f"{markdown}: results block {count}"
-        data = _load(markdown, m.group("src"), where)
+        names = m.group("src").split(",")
+        data = (
+            _load(markdown, names[0], where)
+            if len(names) == 1
+            else [_load(markdown, n, where) for n in names]
+        )
         body = render_block(data, _options(m.group("opts"), where), m.group("src"), where)
         return m.group(1) + body + m.group(5)
 

@@ -200,3 +200,45 @@ def test_the_drift_check_covers_the_model_card():
     text, blocks = regenerate(card)
     assert blocks >= 1 and "<!-- results: per_scenario.json -->" in text
     assert text == card.read_text(encoding="utf-8"), "run `offroad-sim tables` and commit"
+
+
+def _suite_results(name: str, failed_no_brake: int, failed_stop: int, rig: str = "zed2i") -> dict:
+    """A suite ``results.json`` in the layout ``offroad-sim regress`` writes (42 + 16 cases)."""
+    ids = [f"shadow_{i}" for i in range(failed_no_brake)] + [f"rock_{i}" for i in range(failed_stop)]
+    return {
+        "suite": "braking", "package_version": "0.2.0", "timing": {"wall_s": 54.2, "workers": 2},
+        "stack": {"name": name, "perception": "default", "rig": rig, "hazard_needs_rise": None, "key": "abc123"},
+        "summary": {"cases": 58, "passed": 58 - len(ids), "failed": len(ids), "failed_ids": ids,
+                    "no_brake": {"cases": 42, "failed": failed_no_brake, "wilson_95": [0.0, 0.0838]},
+                    "stop": {"cases": 16, "failed": failed_stop, "wilson_95": [0.0, 0.1936]}},
+    }  # fmt: skip
+
+
+def test_a_suite_table_has_a_row_per_results_file_in_the_order_named(tmp_path):
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    (tmp_path / "a.json").write_text(json.dumps(_suite_results("default", 0, 0)))
+    (tmp_path / "b.json").write_text(json.dumps(_suite_results("no_gate", 2, 1, rig="ideal")))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: b.json,a.json -->\n<!-- /results -->\n")
+    update([page])
+    rows = [line for line in page.read_text().splitlines() if line.startswith("| `")]
+    assert rows[0].startswith(
+        "| `b.json` | `no_gate`, perception `default`, rig `ideal`, rise gate off | 55/58 |"
+    )
+    assert (
+        "| 2/42 (0.00-0.08) | 1/16 (0.00-0.19) | `shadow_0`, `shadow_1`, `rock_0` | 54 s, 2 workers |"
+        in rows[0]
+    )
+    assert rows[1].startswith(
+        "| `a.json` | `default`, perception `default`, rig `zed2i`, rise gate on | 58/58 |"
+    )
+    assert "Suite `braking` ([b.json](b.json), [a.json](a.json))" in page.read_text()
+    page.write_text("<!-- results: b.json,a.json columns=passed -->\n<!-- /results -->\n")
+    with pytest.raises(InputError, match="does not apply to a suite table"):
+        update([page])
+    (tmp_path / "c.json").write_text(json.dumps({"groups": [], "stacks": []}))
+    page.write_text("<!-- results: a.json,c.json -->\n<!-- /results -->\n")
+    with pytest.raises(InputError, match="is none of"):
+        update([page])

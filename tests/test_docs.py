@@ -242,3 +242,28 @@ def test_a_suite_table_has_a_row_per_results_file_in_the_order_named(tmp_path):
     page.write_text("<!-- results: a.json,c.json -->\n<!-- /results -->\n")
     with pytest.raises(InputError, match="is none of"):
         update([page])
+
+
+def test_all_only_keeps_the_rows_over_all_scenarios_and_a_bad_value_is_named(tmp_path):
+    import shutil
+
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    shutil.copytree(ROOT / "docs" / "campaign_default_tuning", tmp_path / "run")
+    page = tmp_path / "page.md"
+    page.write_text(
+        "<!-- results: run/summary.json all=only columns=episodes,phantom -->\n<!-- /results -->\n"
+    )
+    update([page])
+    rows = [line for line in page.read_text().splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert [r.split(" | ")[:3] for r in rows] == [
+        ["| default", "all scenarios", "80"],
+        ["| gate_0.8", "all scenarios", "80"],
+        ["| gate_0.95", "all scenarios", "80"],
+        ["| memory_4", "all scenarios", "80"],
+    ]
+    assert "| 13: 2.48 (1.32-4.25) |" in rows[1]
+    page.write_text("<!-- results: run/summary.json all=maybe -->\n<!-- /results -->\n")
+    with pytest.raises(InputError, match="all: 'maybe' is not allowed; allowed: yes, no, only"):
+        update([page])

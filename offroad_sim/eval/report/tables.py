@@ -12,7 +12,7 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
 
 * ``driving``: a campaign's ``summary.json`` (it has ``groups``). Options: ``stacks=`` and
   ``scenarios=`` (comma-separated, in that order; default all), ``all=no`` (drop the rows over all
-  scenarios), ``columns=`` (comma-separated from :data:`COLUMNS`; default :data:`DEFAULT_COLUMNS`).
+  scenarios) or ``all=only`` (only those), ``columns=`` (comma-separated from :data:`COLUMNS`; default :data:`DEFAULT_COLUMNS`).
 * ``seg_scenarios``: a per-scenario segmentation record such as ``policies/default/per_scenario.json``
   (``scenarios: {name: {miou, iou: {class: IoU}, frames, labelled_pixels, ...}}``): one row per
   scenario with its mIoU and per-class IoU (fractions, 0-1). Options: ``scenarios=``, ``classes=``
@@ -126,7 +126,7 @@ def _options(text: str, where: str) -> dict[str, str]:
         if not eq or key not in ("kind", *{k for keys in OPTIONS.values() for k in keys}):
             raise InputError(
                 f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
-                "scenarios=, all=no, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
+                "scenarios=, all=no|only, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
                 "classes=, columns= (seg_classes)"
             )
         out[key] = value
@@ -361,7 +361,12 @@ def render(summary: dict[str, Any], options: dict[str, str], source: str, where:
     """
     stacks = options["stacks"].split(",") if options.get("stacks") else list(summary["stacks"])
     scenarios = options["scenarios"].split(",") if options.get("scenarios") else list(summary["scenarios"])
-    if options.get("all", "yes") != "no":
+    pooled = options.get("all", "yes")
+    if pooled not in ("yes", "no", "only"):
+        raise InputError(f"{where}: all: {pooled!r} is not allowed; allowed: yes, no, only")
+    if pooled == "only":  # the rows over all scenarios alone
+        scenarios = []
+    if pooled != "no":
         scenarios.append(ALL)
     columns = _columns(options, COLUMNS, DEFAULT_COLUMNS, where)
     index = {(g["stack"], g["scenario"]): g for g in summary["groups"]}

@@ -98,6 +98,21 @@ def test_target_speed_falls_to_zero_at_a_hazard_and_is_unbounded_without_one():
         shaped(None, "roach")
 
 
+def blank_ppo(size_px: int = 16):
+    """A real SB3 PPO on a label-map observation space (no env steps are taken)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    import offroad_sim
+
+    class Blank(gym.Env):
+        observation_space = ObservationSpec(size_px, 1).space()
+        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+
+    return PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32, batch_size=32,
+               seed=0, device="cpu")  # fmt: skip
+
+
 def rock_ahead_env(at_m: float, speed: float):
     import gymnasium as gym
 
@@ -267,17 +282,7 @@ def test_brake_weights_cover_the_second_before_an_expert_brake_within_its_episod
 def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
     """Two experts' actions on one observation: plain cloning fits their mean, weighted cloning the
     weighted mean, so a rare brake is not averaged away."""
-    import gymnasium as gym
-    from stable_baselines3 import PPO
-
-    import offroad_sim
     from offroad_sim.learn.imitation import Demonstrations, _predict, _tensors, behaviour_clone
-
-    spec = ObservationSpec(16, 1)
-
-    class Blank(gym.Env):
-        observation_space = spec.space()
-        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
 
     n = 256
     obs = {"labels": np.full((n, 1, 16, 16), 2, np.uint8), "state": np.zeros((n, 4), np.float32)}
@@ -289,8 +294,7 @@ def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
         ("plain", None),
         ("weighted", np.where(actions[:, 1] < 0, 9.0, 1.0).astype(np.float32)),
     ):
-        model = PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32,
-                    batch_size=32, seed=0, device="cpu")  # fmt: skip
+        model = blank_ppo()
         behaviour_clone(
             model, demos, epochs=40, batch_size=64, lr=3e-3, seed=0, progress=False, weights=weights
         )
@@ -301,18 +305,8 @@ def test_weighted_cloning_leans_to_the_heavier_action_on_the_same_observation():
 
 
 def test_the_cloning_anchor_pulls_the_policy_towards_the_demonstrations(tmp_path):
-    import gymnasium as gym
-    from stable_baselines3 import PPO
-
-    import offroad_sim
     from offroad_sim.learn.imitation import Demonstrations, action_mse
     from offroad_sim.learn.train import CloningAnchor, TrainConfig
-
-    spec = ObservationSpec(16, 1)
-
-    class Blank(gym.Env):
-        observation_space = spec.space()
-        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
 
     n = 64
     obs = {"labels": np.full((n, 1, 16, 16), 2, np.uint8), "state": np.zeros((n, 4), np.float32)}
@@ -321,9 +315,8 @@ def test_the_cloning_anchor_pulls_the_policy_towards_the_demonstrations(tmp_path
     Demonstrations(obs, actions, np.zeros(n, np.float32), np.zeros(n, np.int32)).save(
         tmp_path / "demos" / "round_0.npz"
     )
-    cfg = TrainConfig(out=tmp_path, bc_episodes=1, bc_anchor_batches=20, spec=spec)
-    model = PPO("MultiInputPolicy", Blank(), policy_kwargs=offroad_sim.policy_kwargs(), n_steps=32, batch_size=32,
-                seed=0, device="cpu")  # fmt: skip
+    cfg = TrainConfig(out=tmp_path, bc_episodes=1, bc_anchor_batches=20, spec=ObservationSpec(16, 1))
+    model = blank_ppo()
     anchor = CloningAnchor(cfg, model)
     demos = anchor.cloner.demos
     before = action_mse(model, demos, np.arange(n))

@@ -407,6 +407,17 @@ def _share(part: dict[str, Any]) -> str:
     return f"{part['failed']}/{part['cases']} ({_f(lo)}-{_f(hi)})"
 
 
+def _suite_dates(parts: list[dict[str, Any]]) -> str:
+    dates = sorted({d["measured"] for d in parts if d.get("measured")})
+    if not dates:
+        return "measurement date not recorded in these files"
+    return (
+        "measured "
+        + ", ".join(dates)
+        + ("" if len(dates) == len(parts) or len(parts) == 1 else " (some files record no date)")
+    )
+
+
 def render_suite(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
     """Suite results (one ``results.json`` or a list of them, from the comma-separated ``source``):
     a provenance line and one row per file."""
@@ -416,7 +427,7 @@ def render_suite(data: Any, options: dict[str, str], source: str, where: str = "
     versions = sorted({str(d.get("package_version")) for d in parts})
     keys = ", ".join(f"`{d['stack'].get('key') or 'not recorded'}`" for d in parts)
     line = (f"Suite {', '.join(f'`{x}`' for x in suites)} ({links}); stack keys {keys}; "
-            f"offroad-sim {', '.join(versions)}; measurement date not recorded in these files.")  # fmt: skip
+            f"offroad-sim {', '.join(versions)}; " + _suite_dates(parts) + ".")  # fmt: skip
     rows = []
     for name, d in zip(names, parts, strict=True):
         sm = d["summary"]

@@ -12,6 +12,7 @@ numbers a case measures are the same with 1 or N workers and from run to run.
 
 from __future__ import annotations
 
+import datetime
 import math
 import time
 import xml.etree.ElementTree as ET
@@ -191,6 +192,7 @@ def run_suite(
         "quick": quick,
         "stack": {**asdict(stack), "key": stack.key},
         "package_version": __version__,
+        "measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat(),  # UTC date of the run
         "criteria": {
             "standstill_mps": criteria.STANDSTILL_MPS,
             "standstill_hold_s": criteria.STANDSTILL_HOLD_S,

@@ -167,7 +167,7 @@ def test_the_per_class_segmentation_table_of_an_eval_seg_metrics_json(tmp_path):
 @pytest.mark.parametrize(
     ("opts", "message"),
     [
-        (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes\)"),
+        (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes, suite\)"),
         (" stacks=default", r"stacks= does not apply to a seg_scenarios table; allowed: kind=, scenarios=, "
                             r"classes=, columns="),
         (" classes=sky,mud", r"classes: 'mud' is not in rec.json; it has sky, puddle"),
@@ -234,7 +234,7 @@ def test_a_suite_table_has_a_row_per_results_file_in_the_order_named(tmp_path):
     assert rows[1].startswith(
         "| `a.json` | `default`, perception `default`, rig `zed2i`, rise gate on | 58/58 |"
     )
-    assert "Suite `braking` ([b.json](b.json), [a.json](a.json))" in page.read_text()
+    assert "Suite `braking` (the files in `./`); stack keys `abc123`, `abc123`" in page.read_text()
     page.write_text("<!-- results: b.json,a.json columns=passed -->\n<!-- /results -->\n")
     with pytest.raises(InputError, match="does not apply to a suite table"):
         update([page])

@@ -422,11 +422,12 @@ def render_suite(data: Any, options: dict[str, str], source: str, where: str = "
     """Suite results (one ``results.json`` or a list of them, from the comma-separated ``source``):
     a provenance line and one row per file."""
     parts, names = (data if isinstance(data, list) else [data]), source.split(",")
-    links = ", ".join(f"[{Path(n).name}]({n})" for n in names)
+    # folders as text, not links: a results file may lie outside the docs site (a baseline in envs/)
+    folders = ", ".join(f"`{d}/`" for d in dict.fromkeys(Path(n).parent.as_posix() for n in names))
     suites = sorted({d["suite"] for d in parts})
     versions = sorted({str(d.get("package_version")) for d in parts})
     keys = ", ".join(f"`{d['stack'].get('key') or 'not recorded'}`" for d in parts)
-    line = (f"Suite {', '.join(f'`{x}`' for x in suites)} ({links}); stack keys {keys}; "
+    line = (f"Suite {', '.join(f'`{x}`' for x in suites)} (the files in {folders}); stack keys {keys}; "
             f"offroad-sim {', '.join(versions)}; " + _suite_dates(parts) + ".")  # fmt: skip
     rows = []
     for name, d in zip(names, parts, strict=True):

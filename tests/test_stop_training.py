@@ -347,3 +347,44 @@ def test_light_brakes_are_cloned_as_coasting_and_real_brakes_kept():
     )
     np.testing.assert_array_equal(out[:, 0], actions[:, 0])  # steering untouched
     assert actions[0, 1] == np.float32(-0.05)  # a copy
+
+
+def test_a_brake_deadband_turns_shallow_brakes_into_coasting_in_driving_and_training(tmp_path):
+    import json
+
+    import gymnasium as gym
+
+    import offroad_sim
+    from offroad_sim.learn.policy import (
+        BrakeDeadband,
+        PolicyError,
+        apply_brake_deadband,
+        load_policy,
+        save_policy,
+    )
+
+    assert list(apply_brake_deadband(np.array([0.2, -0.25], np.float32), 0.3)) == [np.float32(0.2), 0.0]
+    assert list(apply_brake_deadband(np.array([0.0, -0.5], np.float32), 0.3)) == [0.0, np.float32(-0.5)]
+    assert list(apply_brake_deadband(np.array([0.0, -0.05], np.float32), 0.0)) == [0.0, np.float32(-0.05)]
+    model = blank_ppo()
+    spec = ObservationSpec(16, 1)
+    meta = {"format": 1, "algorithm": "ppo", "observation": spec.to_dict(), "perception": "oracle",
+            "action": {"brake_deadband": 0.3}}  # fmt: skip
+    folder = save_policy(tmp_path / "p", model, meta)
+    policy = load_policy(folder)
+    assert policy.deadband == 0.3
+    obs = {"labels": np.full((1, 16, 16), 2, np.uint8), "state": np.zeros(4, np.float32)}
+    assert not -0.3 < policy.act(obs)[1] < 0.0  # whatever the net says, never a shallow brake
+    for bad in ({"brake_deadband": 1.5}, {"brake_deadband": "x"}, {"deadband": 0.1}, [0.3]):
+        (folder / "policy.json").write_text(json.dumps({**meta, "action": bad}))
+        with pytest.raises(PolicyError, match="policy.json: action"):
+            load_policy(folder)
+    env = BrakeDeadband(gym.make(offroad_sim.ENV_ID, obs_type="dict", camera_width=PX, camera_height=PX), 0.3)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.array([0.0, 1.0], np.float32))
+    obs, *_ = env.step(np.array([0.0, -0.2], np.float32))  # a shallow brake reaches the env as coasting
+    assert obs["state"][5] == 0.0  # the env's last throttle_brake
+    obs, *_ = env.step(np.array([0.0, -0.6], np.float32))
+    assert obs["state"][5] == np.float32(-0.6)
+    env.close()

@@ -449,6 +449,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="behaviour cloning: the pilot's light brakes (above the -0.1 onset threshold) as coasting",
     )
+    p.add_argument(
+        "--brake-deadband",
+        type=float,
+        default=0.0,
+        help="a policy throttle_brake in (-D, 0) coasts, in training and driving (0: none)",
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="demonstration worker processes")
     p.add_argument(
         "--segmentation",

@@ -167,7 +167,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         bc_epochs=args.bc_epochs, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
         seed=args.seed, spec=ObservationSpec(args.size_px, args.frames, args.confidence, args.depth), workers=args.workers,
         bc_brake_weight=args.bc_brake_weight, bc_anchor_batches=args.bc_anchor_batches,
-        bc_coast=args.bc_coast,
+        bc_coast=args.bc_coast, brake_deadband=args.brake_deadband,
         batched_segmentation=args.segmentation == "batched", resume=args.resume, command="offroad-sim " + " ".join(sys.argv[1:]) if args.command_line is None else args.command_line,
     )  # fmt: skip
     meta = train_policy(cfg)

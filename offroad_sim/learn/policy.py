@@ -3,7 +3,7 @@ braking shield.
 
 A policy folder holds ``model.zip`` (a stable-baselines3 save), ``policy.json`` (algorithm,
 observation spec, the perception it was trained on, training budget, metrics, the command that made
-it) and a card. ``default`` is the shipped policy, ``policies/policy_default``.
+it, and optionally ``action: {brake_deadband}``, see :func:`apply_brake_deadband`) and a card. ``default`` is the shipped policy, ``policies/policy_default``.
 
 The shield (``shield=True``): the pilot's traversability estimate and hazard memory run beside the
 policy on the same segmentation; while they hold a confirmed hazard in the stopping corridor the
@@ -49,6 +49,45 @@ class PolicyError(InputError):
     """A policy folder that cannot be driven; the message names the folder, file and field."""
 
 
+def apply_brake_deadband(action: np.ndarray, deadband: float) -> np.ndarray:
+    """``action`` with a ``throttle_brake`` in (-``deadband``, 0) set to 0 (coasting); in place.
+
+    A policy's brake is then a command of -``deadband`` or harder. The pilot it clones brakes at
+    -0.5 or harder and otherwise holds its speed just above the -0.1 onset threshold, so a clone's
+    small errors around 0 would be braking onsets, each a phantom brake; with a deadband they are
+    coasting. The same mapping acts in training (:class:`BrakeDeadband`) and driving.
+    """
+    if deadband > 0.0 and -deadband < float(action[1]) < 0.0:
+        action[1] = 0.0
+    return action
+
+
+class BrakeDeadband(gym.ActionWrapper):
+    """:func:`apply_brake_deadband` on every action of an env (the training envs of such a policy)."""
+
+    def __init__(self, env: gym.Env, deadband: float) -> None:
+        super().__init__(env)
+        self.deadband = float(deadband)
+
+    def action(self, action):
+        return apply_brake_deadband(np.array(action, np.float32, copy=True), self.deadband)
+
+
+def brake_deadband(meta: dict[str, Any], where: Any = META_FILE) -> float:
+    """The ``action.brake_deadband`` of a ``policy.json`` (0 when absent).
+
+    Raises:
+        PolicyError: ``action`` is not a mapping, has another key, or a deadband outside [0, 1).
+    """
+    action = meta.get("action", {})
+    if not isinstance(action, dict) or set(action) - {"brake_deadband"}:
+        raise PolicyError(f"{where}: action: expected a mapping with brake_deadband, got {action!r}")
+    value = action.get("brake_deadband", 0.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
+        raise PolicyError(f"{where}: action.brake_deadband: expected a number in [0, 1), got {value!r}")
+    return float(value)
+
+
 @dataclass
 class LoadedPolicy:
     """A policy ready to act.
@@ -65,10 +104,15 @@ class LoadedPolicy:
     meta: dict[str, Any]
     name: str
 
+    def __post_init__(self) -> None:
+        self.deadband = brake_deadband(self.meta, self.name)  # [-]: see apply_brake_deadband
+
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """The deterministic action for one observation, clipped to [-1, 1]."""
+        """The deterministic action for one observation, clipped to [-1, 1], through the policy's
+        brake deadband (:func:`apply_brake_deadband`)."""
         action, _ = self.model.predict(obs, deterministic=True)
-        return np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
+        action = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
+        return apply_brake_deadband(action, self.deadband)
 
 
 def algorithm_class(name: str):
@@ -106,6 +150,7 @@ def read_policy_meta(folder: Path) -> dict[str, Any]:
         ObservationSpec.from_dict(meta.get("observation"), str(meta_path))
     except InputError as exc:
         raise PolicyError(str(exc)) from None
+    brake_deadband(meta, meta_path)
     return meta
 
 

@@ -53,6 +53,7 @@ from offroad_sim.learn.policy import (
     ALGORITHMS,
     MODEL_FILE,
     POLICY_FORMAT,
+    BrakeDeadband,
     algorithm_class,
     save_model,
     save_policy,
@@ -103,6 +104,7 @@ class TrainConfig:
     )
     bc_anchor_batches: int = 0  # PPO: cloning minibatches on the demonstrations after each PPO update
     bc_coast: bool = False  # clone the pilot's light brakes as coasting (imitation.coast_light_brakes)
+    brake_deadband: float = 0.0  # policy.apply_brake_deadband, in training and in the policy folder
     eval_max_steps: int = 300  # step cap of a held-out rock_on_trail episode (it stops for the rock)
     critic_warmup_steps: int = 0  # PPO: RL steps with the actor frozen, the value head learning alone
 
@@ -130,6 +132,8 @@ class TrainConfig:
             raise InputError("--bc-anchor-batches: needs --bc-episodes > 0 (it clones the demonstrations)")
         if self.dagger_rounds and not self.bc_episodes:
             raise InputError("--dagger-rounds: needs --bc-episodes > 0 (DAgger starts from a cloned policy)")
+        if not (isinstance(self.brake_deadband, (int, float)) and 0.0 <= self.brake_deadband < 1.0):
+            raise InputError(f"--brake-deadband: expected a number in [0, 1), got {self.brake_deadband!r}")
         if self.n_envs < 1:
             raise InputError(f"--n-envs: expected a whole number >= 1, got {self.n_envs!r}")
 
@@ -157,6 +161,8 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
         env = ScenarioMixEnv(cfg.mix, cfg.seeds, cfg.stop_patience_s, camera_width=cfg.camera_px,
                              camera_height=cfg.camera_px, cached_worlds=8, rig=cfg.rig)  # fmt: skip
         env = shaped(env, cfg.reward, cfg.shaping)
+        if cfg.brake_deadband:
+            env = BrakeDeadband(env, cfg.brake_deadband)
         return (
             env if batched else SegmentationObservation(env, cfg.perception, cfg.spec, cfg.perception_config)
         )
@@ -198,6 +204,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "bc_brake_weight": cfg.bc_brake_weight,
         "bc_anchor_batches": cfg.bc_anchor_batches,
         "bc_coast": cfg.bc_coast,
+        **({"action": {"brake_deadband": cfg.brake_deadband}} if cfg.brake_deadband else {}),
         "training": {k: state.get(k) for k in ("env_steps", "demo_steps", "wall_s", "cpu_s", "bc")},
         "metrics": metrics or {},
         "command": cfg.command,
@@ -442,7 +449,7 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
                        "reward": cfg.reward, "rig": cfg.rig,
                        "seeds": list(cfg.seeds), "eval_seeds": list(cfg.eval_seeds), "spec": cfg.spec.to_dict(),
                        "bc_brake_weight": cfg.bc_brake_weight, "bc_anchor_batches": cfg.bc_anchor_batches,
-                       "bc_coast": cfg.bc_coast, "seed": cfg.seed}, command=cfg.command)  # fmt: skip
+                       "bc_coast": cfg.bc_coast, "brake_deadband": cfg.brake_deadband, "seed": cfg.seed}, command=cfg.command)  # fmt: skip
     torch.manual_seed(cfg.seed)
     venv = make_vec_env(cfg, batched=cfg.batched_segmentation)
     try:

@@ -82,9 +82,13 @@ def brake_deadband(meta: dict[str, Any], where: Any = META_FILE) -> float:
     action = meta.get("action", {})
     if not isinstance(action, dict) or set(action) - {"brake_deadband"}:
         raise PolicyError(f"{where}: action: expected a mapping with brake_deadband, got {action!r}")
-    value = action.get("brake_deadband", 0.0)
+    return check_brake_deadband(action.get("brake_deadband", 0.0), f"{where}: action.brake_deadband")
+
+
+def check_brake_deadband(value: Any, where: str) -> float:
+    """``value`` as a brake deadband (a number in [0, 1)); PolicyError naming ``where`` otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
-        raise PolicyError(f"{where}: action.brake_deadband: expected a number in [0, 1), got {value!r}")
+        raise PolicyError(f"{where}: expected a number in [0, 1), got {value!r}")
     return float(value)
 
 

@@ -55,6 +55,7 @@ from offroad_sim.learn.policy import (
     POLICY_FORMAT,
     BrakeDeadband,
     algorithm_class,
+    check_brake_deadband,
     save_model,
     save_policy,
 )
@@ -99,9 +100,8 @@ class TrainConfig:
     rig: str = "ideal"
     stop_patience_s: float = STOP_PATIENCE_S
     dagger_hazard_weight: float = 1.0
-    bc_brake_weight: float = (
-        1.0  # cloning weight of the pairs within BRAKE_HORIZON_STEPS before an expert brake
-    )
+    # cloning weight of the pairs within BRAKE_HORIZON_STEPS before an expert brake
+    bc_brake_weight: float = 1.0
     bc_anchor_batches: int = 0  # PPO: cloning minibatches on the demonstrations after each PPO update
     bc_coast: bool = False  # clone the pilot's light brakes as coasting (imitation.coast_light_brakes)
     brake_deadband: float = 0.0  # policy.apply_brake_deadband, in training and in the policy folder
@@ -132,8 +132,7 @@ class TrainConfig:
             raise InputError("--bc-anchor-batches: needs --bc-episodes > 0 (it clones the demonstrations)")
         if self.dagger_rounds and not self.bc_episodes:
             raise InputError("--dagger-rounds: needs --bc-episodes > 0 (DAgger starts from a cloned policy)")
-        if not (isinstance(self.brake_deadband, (int, float)) and 0.0 <= self.brake_deadband < 1.0):
-            raise InputError(f"--brake-deadband: expected a number in [0, 1), got {self.brake_deadband!r}")
+        check_brake_deadband(self.brake_deadband, "--brake-deadband")
         if self.n_envs < 1:
             raise InputError(f"--n-envs: expected a whole number >= 1, got {self.n_envs!r}")
 
@@ -287,6 +286,13 @@ class _State:
         write_json(self.path, self.data)
 
 
+def cloning_targets(cfg: TrainConfig, demos: Demonstrations) -> dict[str, Any]:
+    """The run's cloning ``weights`` (``--bc-brake-weight``) and ``coast`` (``--bc-coast``) for
+    :class:`~offroad_sim.learn.imitation.Cloner`, the same in cloning and in the anchor."""
+    weights = brake_weights(demos, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
+    return {"weights": weights, "coast": cfg.bc_coast}
+
+
 def _imitation(cfg: TrainConfig, model, state: _State) -> None:
     """Demonstrations by the oracle pilot, behaviour cloning, DAgger rounds; writes ``OUT/bc``."""
     rounds = []
@@ -305,9 +311,8 @@ def _imitation(cfg: TrainConfig, model, state: _State) -> None:
             state.data["demo_steps"] += len(demos)
         rounds.append(Demonstrations.load(path))
         data = Demonstrations.concat(rounds)
-        weights = brake_weights(data, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
         history = behaviour_clone(model, data, epochs=cfg.bc_epochs, seed=cfg.seed + k, progress=cfg.progress,
-                                  weights=weights, coast=cfg.bc_coast)  # fmt: skip
+                                  **cloning_targets(cfg, data))  # fmt: skip
         last = k == cfg.dagger_rounds  # only the final cloned policy is evaluated (it is what RL starts from)
         metrics = evaluate(model, cfg, progress=cfg.progress) if last else None
         bc = {"rounds": k + 1, "pairs": len(data), "history": history, **({"eval": metrics} if last else {})}
@@ -341,9 +346,8 @@ class CloningAnchor:
         if not rounds:
             raise InputError(f"--bc-anchor-batches: {cfg.out / 'demos'} holds no demonstrations")
         demos = Demonstrations.concat([Demonstrations.load(p) for p in rounds])
-        weights = brake_weights(demos, cfg.bc_brake_weight) if cfg.bc_brake_weight != 1 else None
-        self.cloner = Cloner(model, demos, lr=PPO_CONFIG["learning_rate"], value_coef=0.0, weights=weights,
-                             coast=cfg.bc_coast)  # fmt: skip
+        self.cloner = Cloner(model, demos, lr=PPO_CONFIG["learning_rate"], value_coef=0.0,
+                             **cloning_targets(cfg, demos))  # fmt: skip
         self.batches, self.size = cfg.bc_anchor_batches, PPO_CONFIG["batch_size"]
         self.rng = np.random.default_rng(cfg.seed + 7919)
 

@@ -394,10 +394,13 @@ def _stack_words(stack: dict[str, Any]) -> str:
     words = [f"`{stack.get('name')}`", f"perception `{stack.get('perception')}`"]
     if stack.get("policy"):
         words.append(f"policy `{stack['policy']}`" + (" + shield" if stack.get("shield") else ""))
-    words.append(f"rig `{stack.get('rig') or 'ideal'}`")
+    # A results file written before stacks named their rig has rig None: exact sensing then. So the
+    # stored dict is read as it was measured, not through Stack (whose None is today's default rig).
+    rig = stack.get("rig") or "ideal"
+    words.append(f"rig `{rig}`")
     gate = stack.get("hazard_needs_rise")
     if gate is None:  # the stack default: on where the rig measures depth, off with exact depth
-        gate = (stack.get("rig") or "ideal") != "ideal"
+        gate = rig != "ideal"
     words.append("rise gate " + ("on" if gate else "off"))
     return ", ".join(words)
 

@@ -167,7 +167,8 @@ def test_the_per_class_segmentation_table_of_an_eval_seg_metrics_json(tmp_path):
 @pytest.mark.parametrize(
     ("opts", "message"),
     [
-        (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes, suite\)"),
+        (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes, suite, "
+                        r"closed_loop_study, stereo_study\)"),
         (" stacks=default", r"stacks= does not apply to a seg_scenarios table; allowed: kind=, scenarios=, "
                             r"classes=, columns="),
         (" classes=sky,mud", r"classes: 'mud' is not in rec.json; it has sky, puddle"),
@@ -266,4 +267,131 @@ def test_all_only_keeps_the_rows_over_all_scenarios_and_a_bad_value_is_named(tmp
     assert "| 13: 2.48 (1.32-4.25) |" in rows[1]
     page.write_text("<!-- results: run/summary.json all=maybe -->\n<!-- /results -->\n")
     with pytest.raises(InputError, match="all: 'maybe' is not allowed; allowed: yes, no, only"):
+        update([page])
+
+
+def _study() -> dict:
+    """A small closed-loop ``study.json`` in the layout ``offroad-sim study closed-loop`` writes."""
+
+    def corr(rho, lo, hi, p):
+        return {"rho": rho, "lo": lo, "hi": hi, "p_value": p, "defined_share": 1.0}
+
+    return {
+        "study": "closed_loop", "data": "data/test", "split": "test", "scenarios": ["trail_easy", "rock_on_trail"],
+        "seeds": [500, 503], "episodes_per_checkpoint": 6, "episode_errors": 0, "bootstrap_reps": 2000,
+        "checkpoints": [{"name": n} for n in ("a", "b", "c")],
+        "correlations": {
+            "phantom_brakes_per_km": {"iou_obstacle": corr(0.5595, 0.2054, 0.6834, 0.00835),
+                                      "miou": corr(0.42, -0.07, 0.62, 0.0558)},
+            "collisions_per_km": {"iou_obstacle": corr(-0.4723, -0.6656, 0.2044, 0.0306),
+                                  "miou": corr(None, None, None, None)},
+        },
+    }  # fmt: skip
+
+
+def test_the_closed_loop_study_table_gives_rho_interval_and_p_and_catches_a_changed_number(tmp_path):
+    from offroad_sim.cli import main
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    (tmp_path / "study.json").write_text(json.dumps(_study()))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: study.json offline=miou,iou_obstacle -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Closed-loop study of 3 checkpoints ([study.json](study.json)); offline: `data/test` split `test`; "
+        "closed loop: trail_easy, rock_on_trail on world seeds 500-502, 6 episodes per checkpoint, 0 errors; "
+        "Spearman rho over the checkpoints with a hierarchical bootstrap 95 % interval (2,000 replicates) "
+        "and scipy's p; rho in bold where p < 0.05; rig, stack keys, date and offroad-sim version not "
+        "recorded in this file."
+    )
+    assert lines[3:8] == [
+        "| offline metric | phantom brakes / km: rho [95 %], p | collisions / km: rho [95 %], p |",
+        "|---|---|---|",
+        "| mIoU | +0.42 [-0.07, +0.62], p = 0.06 | - |",  # rho undefined (null in the JSON)
+        "| obstacle IoU | **+0.56** [+0.21, +0.68], p = 0.008 | **-0.47** [-0.67, +0.20], p = 0.03 |",
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    study = _study()
+    study["correlations"]["collisions_per_km"]["iou_obstacle"]["p_value"] = 0.07  # no longer bold
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    assert main(["tables", "--check", str(page)]) == 1
+    update([page])
+    assert "| -0.47 [-0.67, +0.20], p = 0.07 |" in page.read_text()
+    page.write_text("<!-- results: study.json closed=goal_rate -->\n<!-- /results -->\n")
+    with pytest.raises(InputError, match=r"closed: 'goal_rate' is not in study.json; it has phantom_brakes_per_km, "
+                                         r"collisions_per_km"):  # fmt: skip
+        update([page])
+
+
+def _stereo() -> dict:
+    """A small ``stereo.json`` in the layout ``offroad-sim study stereo`` writes (two bins)."""
+
+    def row(lo, hi, sgbm, model, sgbm_invalid, model_invalid):
+        return {
+            "range_m": [lo, hi],
+            "sgbm": {"sigma_m": sgbm, "invalid_share": sgbm_invalid, "pixels": 900},
+            "model": {"sigma_m": model, "invalid_share": model_invalid, "pixels": 900},
+        }
+
+    return {
+        "camera_px": 256, "baseline_m": 0.12, "max_disparity_px": 32, "frames": 6, "scenarios": ["trail_easy"],
+        "seeds": [11, 12], "positions_m": [5.0, 15.0, 25.0], "sgbm_subpixel_px_per_bin": [0.154, 0.097],
+        "sgbm_subpixel_px": 0.14006,
+        "bins": {"trail_easy": [row(2.0, 4.0, 0.05083, 0.03724, 0.0075, 0.0024)],
+                 "all": [row(2.0, 4.0, 0.05223, 0.03795, 0.0066, 0.041), row(12.0, 20.0, 1.4184, None, 0.0137, 0.0429)]},
+    }  # fmt: skip
+
+
+def test_the_stereo_study_table_gives_error_and_invalid_share_per_range_bin(tmp_path):
+    from offroad_sim.cli import main
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    (tmp_path / "stereo.json").write_text(json.dumps(_stereo()))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: stereo.json -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Stereo study ([stereo.json](stereo.json)): 6 frames of trail_easy, world seeds 11, 12, at 5, 15, 25 m "
+        "along the trail; rows over every frame; a 256 px pair, B = 0.12 m, disparities searched to 32 px; "
+        "SGBM's fitted subpixel error 0.140 px (per range bin 0.097-0.154), the model run with it; "
+        "date and offroad-sim version not recorded in this file."
+    )
+    assert lines[3:8] == [
+        "| range | SGBM robust RMS error | model | SGBM without depth | model |",
+        "|---|---|---|---|---|",
+        "| 2-4 m | 0.052 m | 0.038 m | 1 % | 4 % |",
+        "| 12-20 m | 1.418 m | - | 1 % | 4 % |",  # too few pixels for an error estimate: null
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    stereo = _stereo()
+    stereo["bins"]["all"][0]["model"]["invalid_share"] = 0.06
+    (tmp_path / "stereo.json").write_text(json.dumps(stereo))
+    assert main(["tables", "--check", str(page)]) == 1
+    page.write_text("<!-- results: stereo.json scenario=trail_easy -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert "; rows over the trail_easy frames only; " in lines[1]
+    assert lines[5:7] == ["| 2-4 m | 0.051 m | 0.037 m | 1 % | 0 % |", "<!-- /results -->"]
+    page.write_text("<!-- results: stereo.json scenario=mars -->\n<!-- /results -->\n")
+    with pytest.raises(
+        InputError, match=r"results block 1: scenario: 'mars' is not in stereo.json; it has trail_easy, all"
+    ):
+        update([page])
+    page.write_text("<!-- results: stereo.json -->\n<!-- /results -->\n")
+    del stereo["frames"]
+    (tmp_path / "stereo.json").write_text(json.dumps(stereo))
+    with pytest.raises(
+        InputError, match=r"stereo.json has no field 'frames' that a stereo_study table needs"
+    ):
+        update([page])
+    page.write_text("<!-- results: stereo.json offline=miou -->\n<!-- /results -->\n")
+    with pytest.raises(
+        InputError, match=r"offline= does not apply to a stereo_study table; allowed: kind=, scenario="
+    ):
         update([page])

@@ -24,6 +24,13 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
 * ``suite``: one or more ``results.json`` of ``offroad-sim regress`` (a suite baseline), the paths
   separated by commas: one row per file with its stack, cases passed, false activations and missed
   stops (Wilson 95 %) and the failed cases. No options.
+* ``closed_loop_study``: the ``study.json`` of ``offroad-sim study closed-loop`` (``study:
+  closed_loop``): one row per offline metric, one column per closed-loop metric, each cell
+  Spearman's rho with its bootstrap 95 % interval and p (rho in bold where p < 0.05). Options:
+  ``offline=`` and ``closed=`` (the metrics' keys, comma-separated, in that order; default all).
+* ``stereo_study``: the ``stereo.json`` of ``offroad-sim study stereo`` (``bins``,
+  ``sgbm_subpixel_px``): per range bin, SGBM's and the stereo model's robust RMS depth error and
+  share without depth. Option: ``scenario=`` (one key of ``bins``; default ``all``, every frame).
 
 Every table starts with a provenance line: what was measured, on which world seeds and frames,
 when and with which version, as far as the JSON records it (an optional top-level ``provenance``
@@ -50,7 +57,7 @@ from offroad_sim.io import atomic_write
 
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
-KINDS = ("driving", "seg_scenarios", "seg_classes", "suite")
+KINDS = ("driving", "seg_scenarios", "seg_classes", "suite", "closed_loop_study", "stereo_study")
 
 
 def _f(x: float, digits: int = 2) -> str:
@@ -115,7 +122,14 @@ OPTIONS = {
     "seg_scenarios": ("scenarios", "classes", "columns"),
     "seg_classes": ("classes", "columns"),
     "suite": (),
+    "closed_loop_study": ("offline", "closed"),
+    "stereo_study": ("scenario",),
 }
+# Row and column labels of a closed-loop study table; an offline ``iou_<class>`` is "<class> IoU".
+OFFLINE_LABELS = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy", "ece": "ECE",
+                  "path_confidence_above_99_7": "path pixels > 99.7 %"}  # fmt: skip
+CLOSED_LOOP_LABELS = {"phantom_brakes_per_km": "phantom brakes / km", "collisions_per_km": "collisions / km",
+                      "goal_rate": "goal rate"}  # fmt: skip
 
 
 def _options(text: str, where: str) -> dict[str, str]:
@@ -127,7 +141,7 @@ def _options(text: str, where: str) -> dict[str, str]:
             raise InputError(
                 f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
                 "scenarios=, all=no|only, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
-                "classes=, columns= (seg_classes)"
+                "classes=, columns= (seg_classes); offline=, closed= (closed_loop_study); scenario= (stereo_study)"
             )
         out[key] = value
     return out
@@ -164,11 +178,20 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
             kind = "seg_scenarios"
     elif isinstance(data, dict) and isinstance(data.get("per_class"), dict):
         kind = "seg_classes"
+    elif (
+        isinstance(data, dict)
+        and data.get("study") == "closed_loop"
+        and isinstance(data.get("correlations"), dict)
+    ):
+        kind = "closed_loop_study"
+    elif isinstance(data, dict) and isinstance(data.get("bins"), dict) and "sgbm_subpixel_px" in data:
+        kind = "stereo_study"
     if kind is None:
         raise InputError(
             f"{where}: {source} is none of: a campaign summary (groups, stacks), a per-scenario "
             "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class), "
-            "suite results (suite, summary; several separated by commas)"
+            "suite results (suite, summary; several separated by commas), a closed-loop study.json "
+            "(study: closed_loop, correlations), a stereo study's stereo.json (bins, sgbm_subpixel_px)"
         )
     if wanted is not None and wanted != kind:
         raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
@@ -205,15 +228,17 @@ def provenance_line(summary: dict[str, Any], stacks: list[str], source: str) -> 
     return "; ".join(parts) + "."
 
 
-def _when(prov: dict[str, Any]) -> list[str]:
-    """Date, version and backfill note of a segmentation record; says which of date and version are missing."""
-    missing = [name for name, key in (("date", "measured"), ("offroad-sim version", "package_versions"))
-               if not prov.get(key)]  # fmt: skip
+def _when(prov: dict[str, Any], unrecorded: tuple[str, ...] = ()) -> list[str]:
+    """Date, version and backfill note of a record; says which of ``unrecorded``, date and version
+    are missing."""
+    missing = [*unrecorded, *(name for name, key in (("date", "measured"), ("offroad-sim version", "package_versions"))
+                              if not prov.get(key))]  # fmt: skip
     parts = [f"measured {prov['measured']}"] if prov.get("measured") else []
     if prov.get("package_versions"):
         parts.append("offroad-sim " + ", ".join(prov["package_versions"]))
     if missing:
-        parts.append(" and ".join(missing) + " not recorded in this file")
+        named = ", ".join(missing[:-1]) + " and " + missing[-1] if len(missing) > 1 else missing[0]
+        parts.append(named + " not recorded in this file")
     if prov.get("backfilled"):
         parts.append(f"provenance {prov['backfilled']}")
     return parts
@@ -447,19 +472,122 @@ def render_suite(data: Any, options: dict[str, str], source: str, where: str = "
     return "\n".join([line, "", *_table(head, rows)]) + "\n"
 
 
+def _p(p: float | None) -> str:
+    """``p = 0.008`` (3 decimals below 0.01, else 2), ``p < 0.001``; ``p -`` where undefined."""
+    if p is None or math.isnan(p):
+        return "p -"
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}" if p < 0.01 else f"p = {p:.2f}"
+
+
+def _signed(x: float | None) -> str:
+    return "-" if x is None or math.isnan(x) else f"{x:+.2f}"
+
+
+def _rho(v: dict[str, Any] | None) -> str:
+    """One correlation as ``rho [lo, hi], p``, rho in bold where p < 0.05; ``-`` where rho is undefined."""
+    if v is None or v.get("rho") is None or math.isnan(v["rho"]):
+        return "-"
+    p = v.get("p_value")
+    rho = f"**{v['rho']:+.2f}**" if p is not None and p < 0.05 else f"{v['rho']:+.2f}"
+    return f"{rho} [{_signed(v.get('lo'))}, {_signed(v.get('hi'))}], {_p(p)}"
+
+
+def study_provenance_line(doc: dict[str, Any], source: str) -> str:
+    """What the closed-loop study compared: checkpoints, offline split, closed-loop worlds and episodes,
+    the statistics, and which of rig, stack keys, date and version the file records."""
+    a, b = doc["seeds"]
+    parts = [
+        f"Closed-loop study of {len(doc['checkpoints'])} checkpoints ([{Path(source).name}]({source}))",
+        f"offline: `{doc['data']}` split `{doc['split']}`",
+        f"closed loop: {', '.join(doc['scenarios'])} on world seeds {a}-{b - 1}, "
+        f"{doc['episodes_per_checkpoint']} episodes per checkpoint, {doc['episode_errors']} errors",
+        "Spearman rho over the checkpoints with a hierarchical bootstrap 95 % interval "
+        f"({doc['bootstrap_reps']:,} replicates) and scipy's p; rho in bold where p < 0.05",
+    ]
+    return "; ".join(parts + _when(doc.get("provenance") or {}, ("rig", "stack keys"))) + "."
+
+
+def render_study(doc: dict[str, Any], options: dict[str, str], source: str, where: str = "table") -> str:
+    """The Markdown of a closed-loop study block: provenance line, blank line, one row per offline
+    metric and one column per closed-loop metric (rho, interval and p, 2 decimals), newline.
+
+    Raises:
+        InputError: an offline or closed-loop metric the study does not have.
+    """
+    corr = doc["correlations"]
+    closed = _names(options, "closed", list(corr), source, where)
+    have: list[str] = []
+    for per in corr.values():
+        have += [k for k in per if k not in have]
+    offline = _names(options, "offline", have, source, where)
+
+    def label(key: str) -> str:
+        return OFFLINE_LABELS.get(key) or (f"{key[4:]} IoU" if key.startswith("iou_") else key)
+
+    head = ["offline metric", *(f"{CLOSED_LOOP_LABELS.get(c, c)}: rho [95 %], p" for c in closed)]
+    rows = [[label(k), *(_rho(corr[c].get(k)) for c in closed)] for k in offline]
+    return "\n".join([study_provenance_line(doc, source), "", *_table(head, rows)]) + "\n"
+
+
+def stereo_provenance_line(doc: dict[str, Any], scenario: str, source: str) -> str:
+    """Frames, worlds, pair and fitted subpixel error of a stereo study, and the rows shown."""
+    per_bin = doc.get("sgbm_subpixel_px_per_bin") or []
+    spread = f" (per range bin {min(per_bin):.3f}-{max(per_bin):.3f})" if per_bin else ""
+    rows = "rows over every frame" if scenario == "all" else f"rows over the {scenario} frames only"
+    parts = [
+        f"Stereo study ([{Path(source).name}]({source})): {doc['frames']} frames of "
+        f"{', '.join(doc['scenarios'])}, world seeds {', '.join(str(s) for s in doc['seeds'])}, "
+        f"at {', '.join(f'{p:g}' for p in doc['positions_m'])} m along the trail; {rows}",
+        f"a {doc['camera_px']} px pair, B = {doc['baseline_m']:g} m, disparities searched to "
+        f"{doc['max_disparity_px']} px",
+        f"SGBM's fitted subpixel error {doc['sgbm_subpixel_px']:.3f} px{spread}, the model run with it",
+    ]
+    return "; ".join(parts + _when(doc.get("provenance") or {})) + "."
+
+
+def _unit(text: str, unit: str) -> str:
+    return text if text == "-" else f"{text} {unit}"
+
+
+def render_stereo(doc: dict[str, Any], options: dict[str, str], source: str, where: str = "table") -> str:
+    """The Markdown of a stereo study block: provenance line, blank line, one row per range bin
+    (robust RMS error in m, 3 decimals; share without depth in percent, no decimals), newline.
+
+    Raises:
+        InputError: a ``scenario=`` that is not a key of the file's ``bins``.
+    """
+    scenario = options.get("scenario", "all")
+    if scenario not in doc["bins"]:
+        raise InputError(
+            f"{where}: scenario: {scenario!r} is not in {source}; it has {', '.join(doc['bins'])}"
+        )
+    head = ["range", "SGBM robust RMS error", "model", "SGBM without depth", "model"]
+    rows = []
+    for r in doc["bins"][scenario]:
+        lo, hi = r["range_m"]
+        sgbm, model = r["sgbm"], r["model"]
+        rows.append([f"{lo:g}-{hi:g} m", _unit(_f(sgbm["sigma_m"], 3), "m"), _unit(_f(model["sigma_m"], 3), "m"),
+                     _unit(_pct(sgbm["invalid_share"], 0), "%"), _unit(_pct(model["invalid_share"], 0), "%")])  # fmt: skip
+    return "\n".join([stereo_provenance_line(doc, scenario, source), "", *_table(head, rows)]) + "\n"
+
+
 RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes,
-             "suite": render_suite}  # fmt: skip
+             "suite": render_suite, "closed_loop_study": render_study, "stereo_study": render_stereo}  # fmt: skip
 
 
 def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
     """The Markdown of one block of any kind: the kind from ``options["kind"]`` or the content.
 
     Raises:
-        InputError: the content fits no kind (or not the one asked), or an option, name or column is wrong.
+        InputError: the content fits no kind (or not the one asked), lacks a field its kind needs, or an
+            option, name or column is wrong.
     """
     kind = source_kind(data, source, where, options.get("kind"))
     _check_options(options, kind, where)
-    return RENDERERS[kind](data, {k: v for k, v in options.items() if k != "kind"}, source, where)
+    try:
+        return RENDERERS[kind](data, {k: v for k, v in options.items() if k != "kind"}, source, where)
+    except KeyError as e:
+        raise InputError(f"{where}: {source} has no field {e.args[0]!r} that a {kind} table needs") from None
 
 
 def _load(markdown: Path, name: str, where: str) -> Any:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+import offroad_sim
 from offroad_sim.classes import (
     GRASS,
     HIGH_VEGETATION,
@@ -318,6 +319,22 @@ def test_init_grows_a_plain_deeplab_into_one_with_the_fine_refinement(data: Path
 # --------------------------------------------------------------------------------------------------
 
 
+def _table_rows(markdown: str) -> list[list[str]]:
+    """The cells of the rows under the header of the Markdown table in ``markdown``."""
+    lines = [line for line in markdown.splitlines() if line.startswith("| ")]
+    return [line[2:-2].split(" | ") for line in lines[1:]]
+
+
+def _rendered_rows(out: Path, name: str, options: str = "") -> list[list[str]]:
+    """The table rows that ``offroad-sim tables`` renders from the study's JSON ``name`` in ``out``."""
+    from offroad_sim.eval.report.tables import update
+
+    page = out / "page.md"
+    page.write_text(f"<!-- results: {name}{options} -->\n<!-- /results -->\n")
+    update([page])
+    return _table_rows(page.read_text())
+
+
 def test_mini_augmentation_study_writes_tables(data: Path, tmp_path: Path) -> None:
     out = tmp_path / "aug"
     study = study_augmentation(
@@ -342,12 +359,20 @@ def test_mini_augmentation_study_writes_tables(data: Path, tmp_path: Path) -> No
         assert study["table3"][preset] == metrics["path_confidence_above_99_7"]["median"]
         assert study["table2"][preset]["rough_trail"] == metrics["per_class"]["rough_trail"]
     assert study["presets"]["crop_mirror_hsv"]["train_samples"] == 6 * 24
+    assert study["provenance"]["package_versions"] == [offroad_sim.__version__]
     table2 = (out / "table2.md").read_text()
     assert (
         "Cropping + Mirroring + HSV" in table2
         and "smooth_trail" in table2
         and "5 optimisation steps" in table2
     )
+    presets = _rendered_rows(out, "augmentation_study.json")
+    assert [[label, median] for label, _, median in presets] == _table_rows((out / "table3.md").read_text())
+    assert [miou for _, miou, _ in presets] == [
+        f"{100 * run['miou']:.1f}" for run in study["presets"].values()
+    ]
+    classes = _rendered_rows(out, "augmentation_study.json", " table=classes")
+    assert classes == [[cls, *cells] for cls, metric, *cells in _table_rows(table2) if metric == "iou"]
 
 
 def test_mini_attention_study_writes_figure_and_table(data: Path, tmp_path: Path) -> None:
@@ -355,6 +380,10 @@ def test_mini_attention_study_writes_figure_and_table(data: Path, tmp_path: Path
     study = study_attention(data, out, epochs=1, width=0.03125, batch_size=6, threads=1, progress=False)
     assert (out / "figure3_miou.png").is_file() and (out / "attention_table.md").is_file()
     assert set(study["models"]) == {"baseline_fcn", "attention_fcn"}
+    assert (
+        study["provenance"]["package_versions"] == [offroad_sim.__version__]
+        and study["provenance"]["measured"]
+    )
     for run in study["models"].values():
         assert 0.0 <= run["history"][0]["test_miou"] <= 1.0
         assert set(run["test_iou"]) == {
@@ -366,3 +395,6 @@ def test_mini_attention_study_writes_figure_and_table(data: Path, tmp_path: Path
             "vegetation",
         }
     assert study["budget"]["class_set"] == "fcn6" and study["budget"]["steps_per_epoch"] == 1
+    rows = _rendered_rows(out, "attention_study.json")
+    assert rows == _table_rows((out / "attention_table.md").read_text())
+    assert rows[-1] == ["**mIoU**", *(f"{100 * run['test_miou']:.1f}" for run in study["models"].values())]

@@ -187,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "tables",
-        help="regenerate the result tables in Markdown files from the JSON each names (a campaign summary.json, per_scenario.json, metrics.json, suite results, a study.json or stereo.json)",
+        help="regenerate the result tables in Markdown files from the JSON each names (a campaign summary.json, per_scenario.json, metrics.json, suite results, a study.json, stereo.json, attention_study.json or augmentation_study.json)",
     )
     p.add_argument(
         "files", nargs="*", help="Markdown files (default: README.md, docs/**/*.md, policies/*/*.md)"

@@ -31,6 +31,13 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
 * ``stereo_study``: the ``stereo.json`` of ``offroad-sim study stereo`` (``bins``,
   ``sgbm_subpixel_px``): per range bin, SGBM's and the stereo model's robust RMS depth error and
   share without depth. Option: ``scenario=`` (one key of ``bins``; default ``all``, every frame).
+* ``attention_study``: the ``attention_study.json`` of ``offroad-sim study attention`` (``budget``,
+  ``models``): one row per class and a last row **mIoU**, one column per model, test IoU in percent.
+  No options.
+* ``augmentation_study``: the ``augmentation_study.json`` of ``offroad-sim study augmentation``
+  (``budget``, ``presets``), one run. Option ``table=``: ``presets`` (default; per preset the test
+  mIoU and the median share of path pixels above 99.7 % confidence, in percent) or ``classes`` (test
+  IoU per class in percent, one column per preset).
 
 Every table starts with a provenance line: what was measured, on which world seeds and frames,
 when and with which version, as far as the JSON records it (an optional top-level ``provenance``
@@ -57,7 +64,8 @@ from offroad_sim.io import atomic_write
 
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
-KINDS = ("driving", "seg_scenarios", "seg_classes", "suite", "closed_loop_study", "stereo_study")
+KINDS = ("driving", "seg_scenarios", "seg_classes", "suite", "closed_loop_study", "stereo_study",
+         "attention_study", "augmentation_study")  # fmt: skip
 
 
 def _f(x: float, digits: int = 2) -> str:
@@ -124,6 +132,8 @@ OPTIONS = {
     "suite": (),
     "closed_loop_study": ("offline", "closed"),
     "stereo_study": ("scenario",),
+    "attention_study": (),
+    "augmentation_study": ("table",),
 }
 # Row and column labels of a closed-loop study table; an offline ``iou_<class>`` is "<class> IoU".
 OFFLINE_LABELS = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy", "ece": "ECE",
@@ -141,7 +151,8 @@ def _options(text: str, where: str) -> dict[str, str]:
             raise InputError(
                 f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
                 "scenarios=, all=no|only, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
-                "classes=, columns= (seg_classes); offline=, closed= (closed_loop_study); scenario= (stereo_study)"
+                "classes=, columns= (seg_classes); offline=, closed= (closed_loop_study); scenario= (stereo_study); "
+                "table=presets|classes (augmentation_study)"
             )
         out[key] = value
     return out
@@ -154,7 +165,7 @@ def _check_options(options: dict[str, str], kind: str, where: str) -> None:
         if key != "kind" and key not in allowed:
             raise InputError(
                 f"{where}: results option {key}= does not apply to a {kind} table; "
-                f"allowed: kind=, {', '.join(k + '=' for k in allowed)}"
+                f"allowed: {', '.join(k + '=' for k in ('kind', *allowed))}"
             )
 
 
@@ -186,12 +197,17 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
         kind = "closed_loop_study"
     elif isinstance(data, dict) and isinstance(data.get("bins"), dict) and "sgbm_subpixel_px" in data:
         kind = "stereo_study"
+    elif isinstance(data, dict) and isinstance(data.get("budget"), dict):
+        for key, name in (("models", "attention_study"), ("presets", "augmentation_study")):
+            if isinstance(data.get(key), dict) and data[key]:
+                kind = name
     if kind is None:
         raise InputError(
             f"{where}: {source} is none of: a campaign summary (groups, stacks), a per-scenario "
             "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class), "
             "suite results (suite, summary; several separated by commas), a closed-loop study.json "
-            "(study: closed_loop, correlations), a stereo study's stereo.json (bins, sgbm_subpixel_px)"
+            "(study: closed_loop, correlations), a stereo study's stereo.json (bins, sgbm_subpixel_px), an "
+            "attention_study.json (budget, models), an augmentation_study.json (budget, presets)"
         )
     if wanted is not None and wanted != kind:
         raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
@@ -571,8 +587,71 @@ def render_stereo(doc: dict[str, Any], options: dict[str, str], source: str, whe
     return "\n".join([stereo_provenance_line(doc, scenario, source), "", *_table(head, rows)]) + "\n"
 
 
+def paper_study_provenance_line(doc: dict[str, Any], what: str, per: str, source: str) -> str:
+    """``what`` was measured, the budget per ``per`` (epochs x steps x batch, lr, model, width, class
+    set, augmentation, sample side), the data, split and seed of a paper study, and what the file does
+    not record."""
+    b = doc["budget"]
+    width = (b.get("build_options") or {}).get("width")
+    train = [f"{b['epochs']} epochs x {b['steps_per_epoch']} steps x batch {b['batch_size']} = "
+             f"{b['samples_seen']:,} samples per {per}", f"lr {b['lr']:g}"]  # fmt: skip
+    train += [f"width {width:g}"] if width is not None else []
+    train += [f"class set `{b['class_set']}`"]
+    train += [f"augmentation `{b['augment']}`"] if b.get("augment") else []
+    train += [f"{b['size']} px samples"] if b.get("size") else []
+    data = f" of `{doc['data']}`" if doc.get("data") else ""
+    parts = [
+        f"{what}, {b['model']} ([{Path(source).name}]({source}))",
+        ", ".join(train),
+        f"{b['train_images']:,} training images{data}, scored on split `{doc['test_split']}`",
+        f"seed {b['seed']}",
+    ]
+    unrecorded = () if doc.get("data") else ("data set",)
+    return "; ".join(parts + _when(doc.get("provenance") or {}, unrecorded)) + "."
+
+
+def render_attention(doc: dict[str, Any], options: dict[str, str], source: str, where: str = "table") -> str:
+    """The Markdown of an attention study block: provenance line, blank line, one row per class and
+    **mIoU**, one column per model (test IoU in percent, 1 decimal), newline."""
+    from offroad_sim.eval.studies.papers import attention_table  # torch: only for this kind
+
+    line = paper_study_provenance_line(doc, "Test IoU (%) per class", "model", source)
+    return "\n".join([line, "", *_table(*attention_table(doc))]) + "\n"
+
+
+AUGMENTATION_TABLES = ("presets", "classes")
+
+
+def render_augmentation(
+    doc: dict[str, Any], options: dict[str, str], source: str, where: str = "table"
+) -> str:
+    """The Markdown of an augmentation study block: provenance line, blank line, the ``table=`` of
+    :data:`AUGMENTATION_TABLES` (percent, 1 decimal), newline.
+
+    Raises:
+        InputError: a ``table=`` that is not one of :data:`AUGMENTATION_TABLES`.
+    """
+    from offroad_sim.eval.studies.papers import augmentation_class_table, augmentation_preset_table
+
+    table = options.get("table", "presets")
+    if table not in AUGMENTATION_TABLES:
+        raise InputError(
+            f"{where}: table: {table!r} is not allowed for {source}; allowed: {', '.join(AUGMENTATION_TABLES)}"
+        )
+    if table == "presets":
+        what = ("Test mIoU (%) and median share (%) of true path pixels per test image above 99.7 % "
+                "confidence, per augmentation preset")  # fmt: skip
+        head, rows = augmentation_preset_table(doc, miou=True)
+    else:
+        what = "Test IoU (%) per class and augmentation preset"
+        head, rows = augmentation_class_table(doc, ("iou",))
+    line = paper_study_provenance_line(doc, what, "preset", source)
+    return "\n".join([line, "", *_table(head, rows)]) + "\n"
+
+
 RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes,
-             "suite": render_suite, "closed_loop_study": render_study, "stereo_study": render_stereo}  # fmt: skip
+             "suite": render_suite, "closed_loop_study": render_study, "stereo_study": render_stereo,
+             "attention_study": render_attention, "augmentation_study": render_augmentation}  # fmt: skip
 
 
 def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:

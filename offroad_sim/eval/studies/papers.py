@@ -9,12 +9,15 @@
   IoU, on the paper's six-class consolidation ``fcn6`` by default.
 
 Each model is trained into its own sub-folder; a study run again resumes the trainings it finds there
-(with the same settings) instead of starting over. The budget used is written into the output JSON and
-the Markdown tables.
+(with the same settings) instead of starting over. The budget and the data folder are written into the
+output JSON, the budget also under the Markdown tables; :func:`attention_table`,
+:func:`augmentation_preset_table` and :func:`augmentation_class_table` build those tables from the JSON,
+here and in ``offroad-sim tables``.
 """
 
 from __future__ import annotations
 
+import datetime
 import math
 from collections.abc import Sequence
 from dataclasses import replace
@@ -23,6 +26,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from offroad_sim import __version__
 from offroad_sim.io import atomic_write, save_figure, write_json
 from offroad_sim.perception.data.augment import PAPER_PRESETS, get_preset
 from offroad_sim.perception.data.palettes import ycor_dataset
@@ -57,6 +61,50 @@ def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def attention_table(study: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of an ``attention_study.json``'s test IoU (%, 1 decimal): one row per class,
+    one column per model, the last row **mIoU**."""
+    models = study["models"]
+    classes = list(next(iter(models.values()))["test_iou"])
+    rows = [[cls, *(_percent(run["test_iou"][cls]) for run in models.values())] for cls in classes]
+    rows.append(["**mIoU**", *(_percent(run["test_miou"]) for run in models.values())])
+    return ["class", *(f"{m} IoU %" for m in models)], rows
+
+
+def augmentation_preset_table(study: dict[str, Any], miou: bool) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of an ``augmentation_study.json``, one row per preset: its test mIoU (%, where
+    ``miou``) and median share (%) of true path pixels per test image above 99.7 % confidence."""
+    rows = [
+        [run["label"], *([_percent(run["miou"])] if miou else []),
+         _percent(run["path_confidence_above_99_7"]["median"])]
+        for run in study["presets"].values()
+    ]  # fmt: skip
+    return ["augmentation", *(["mIoU %"] if miou else []), "median path pixels > 99.7 %"], rows
+
+
+def augmentation_class_table(
+    study: dict[str, Any], metrics: Sequence[str] = ("accuracy", "iou", "f1")
+) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of an ``augmentation_study.json``'s per-class test scores (%, 1 decimal): one row
+    per class and metric of ``metrics`` (the metric column only where there are several), one column
+    per preset."""
+    runs = study["presets"].values()
+    several = len(metrics) > 1
+    classes = list(next(iter(runs))["per_class"])
+    rows = [
+        [cls, *([metric] if several else []), *(_percent(run["per_class"][cls][metric]) for run in runs)]
+        for cls in classes
+        for metric in metrics
+    ]
+    return ["class", *(["metric"] if several else []), *(run["label"] for run in runs)], rows
+
+
+def _provenance() -> dict[str, Any]:
+    """When (UTC date) and with which offroad-sim a study ran, for the tables' provenance line."""
+    return {"measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat(),
+            "package_versions": [__version__]}  # fmt: skip
 
 
 def _budget_line(budget: dict[str, Any]) -> str:
@@ -163,30 +211,24 @@ def study_augmentation(
             "per_class": metrics["per_class"],
             "path_confidence_above_99_7": metrics["path_confidence_above_99_7"],
         }
-    classes = list(next(iter(runs.values()))["per_class"])
     table2 = {name: run["per_class"] for name, run in runs.items()}
     table3 = {name: run["path_confidence_above_99_7"]["median"] for name, run in runs.items()}
-    study = {"budget": budget, "test_split": "test", "presets": runs, "table2": table2, "table3": table3}
+    study = {"budget": budget, "data": str(data), "test_split": "test", "presets": runs, "table2": table2,
+             "table3": table3, "provenance": _provenance()}  # fmt: skip
 
-    rows2 = [
-        [cls, metric] + [_percent(table2[p][cls][metric]) for p in runs]
-        for cls in classes
-        for metric in ("accuracy", "iou", "f1")
-    ]
     _write_text(
         out / "table2.md",
         "Table 2: per-class accuracy, IoU and F1 (%) on the test split per augmentation preset.\n\n"
-        + _markdown(["class", "metric", *(runs[p]["label"] for p in runs)], rows2)
+        + _markdown(*augmentation_class_table(study))
         + "\n"
         + _budget_line(budget)
         + "\n",
     )
-    rows3 = [[runs[p]["label"], _percent(table3[p])] for p in runs]
     _write_text(
         out / "table3.md",
         "Table 3: median share (%) of true path pixels (rough and smooth trail) per test image whose "
         "confidence (max SoftMax) exceeds 99.7 %.\n\n"
-        + _markdown(["augmentation", "median path pixels > 99.7 %"], rows3)
+        + _markdown(*augmentation_preset_table(study, miou=False))
         + "\n"
         + _budget_line(budget)
         + "\n",
@@ -306,17 +348,15 @@ def study_attention(
         "seed": seed,
     }
     _plot_figure3({m: r["history"] for m, r in runs.items()}, out / "figure3_miou.png")
-    classes = list(runs[ATTENTION_MODELS[0]]["test_iou"])
-    rows = [[cls] + [_percent(runs[m]["test_iou"][cls]) for m in runs] for cls in classes]
-    rows.append(["mIoU"] + [_percent(runs[m]["test_miou"]) for m in runs])
+    study = {"budget": budget, "data": str(data), "test_split": "test", "models": runs,
+             "figure": "figure3_miou.png", "provenance": _provenance()}  # fmt: skip
     _write_text(
         out / "attention_table.md",
         "Per-class IoU (%) on the test split, baseline FCN vs attention FCN.\n\n"
-        + _markdown(["class", *runs], rows)
+        + _markdown(*attention_table(study))
         + "\n"
         + _budget_line(budget)
         + "\n",
     )
-    study = {"budget": budget, "test_split": "test", "models": runs, "figure": "figure3_miou.png"}
     write_json(out / "attention_study.json", study)
     return study

@@ -54,7 +54,7 @@ def test_a_table_that_differs_from_its_summary_is_caught_and_regenerated(tmp_pat
     )
     assert update([page])["drifted"] == [str(page)]  # written
     text = page.read_text()
-    assert "rig `zed2i`" in text and "world seeds 14000-14059" in text and "| default | trail_rough |" in text
+    assert "rig `zed2i`" in text and "world seeds 18000-18059" in text and "| default | trail_rough |" in text
     assert text.startswith("intro\n") and text.endswith("<!-- /results -->\ntail\n")
     assert update([page], check=True)["drifted"] == []
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -168,7 +168,7 @@ def test_the_per_class_segmentation_table_of_an_eval_seg_metrics_json(tmp_path):
     ("opts", "message"),
     [
         (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes, suite, "
-                        r"closed_loop_study, stereo_study\)"),
+                        r"closed_loop_study, stereo_study, attention_study, augmentation_study\)"),
         (" stacks=default", r"stacks= does not apply to a seg_scenarios table; allowed: kind=, scenarios=, "
                             r"classes=, columns="),
         (" classes=sky,mud", r"classes: 'mud' is not in rec.json; it has sky, puddle"),
@@ -393,5 +393,164 @@ def test_the_stereo_study_table_gives_error_and_invalid_share_per_range_bin(tmp_
     page.write_text("<!-- results: stereo.json offline=miou -->\n<!-- /results -->\n")
     with pytest.raises(
         InputError, match=r"offline= does not apply to a stereo_study table; allowed: kind=, scenario="
+    ):
+        update([page])
+
+
+def _budget(**kw) -> dict:
+    """The ``budget`` of a paper study's JSON, as ``offroad-sim study attention|augmentation`` writes it."""
+    return {"build_options": {"width": 0.125}, "class_set": "fcn6", "epochs": 6, "steps_per_epoch": 50,
+            "batch_size": 16, "samples_seen": 4800, "train_images": 3840, "lr": 0.001, "size": None, "seed": 0,
+            **kw}  # fmt: skip
+
+
+def _attention() -> dict:
+    """A small ``attention_study.json`` in the layout ``offroad-sim study attention`` writes (three classes)."""
+
+    def run(miou, iou):
+        history = [{"epoch": 1, "train_loss": 0.9, "train_miou": 0.4, "test_loss": 1.0, "test_miou": miou}]
+        return {"checkpoint": "out/x", "wall_time_s": 420.0, "history": history, "test_miou": miou,
+                "test_iou": dict(zip(("sky", "rough_trail", "puddle"), iou, strict=True))}  # fmt: skip
+
+    return {
+        "budget": _budget(model="baseline_fcn vs attention_fcn", augment="none"), "data": "sim_v2",
+        "test_split": "test", "figure": "figure3_miou.png",
+        "models": {"baseline_fcn": run(0.60418, (0.8934, 0.59149, None)),
+                   "attention_fcn": run(0.55151, (0.894, 0.3978, 0.0))},
+    }  # fmt: skip
+
+
+def test_the_attention_study_table_gives_iou_per_class_and_model_and_catches_a_changed_number(tmp_path):
+    from offroad_sim.cli import main
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    (tmp_path / "attention_study.json").write_text(json.dumps(_attention()))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: attention_study.json -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Test IoU (%) per class, baseline_fcn vs attention_fcn ([attention_study.json](attention_study.json)); "
+        "6 epochs x 50 steps x batch 16 = 4,800 samples per model, lr 0.001, width 0.125, class set `fcn6`, "
+        "augmentation `none`; 3,840 training images of `sim_v2`, scored on split `test`; seed 0; "
+        "date and offroad-sim version not recorded in this file."
+    )
+    assert lines[3:10] == [
+        "| class | baseline_fcn IoU % | attention_fcn IoU % |",
+        "|---|---|---|",
+        "| sky | 89.3 | 89.4 |",
+        "| rough_trail | 59.1 | 39.8 |",
+        "| puddle | – | 0.0 |",  # no puddle in the test split: IoU undefined (null in the JSON)
+        "| **mIoU** | 60.4 | 55.2 |",
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    study = _attention()
+    study["models"]["attention_fcn"]["test_iou"]["rough_trail"] = 0.4
+    (tmp_path / "attention_study.json").write_text(json.dumps(study))
+    assert main(["tables", "--check", str(page)]) == 1
+    del study["data"]  # a file written before the studies recorded their data folder
+    (tmp_path / "attention_study.json").write_text(json.dumps(study))
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1].endswith(
+        "3,840 training images, scored on split `test`; seed 0; "
+        "data set, date and offroad-sim version not recorded in this file."
+    )
+    assert lines[6] == "| rough_trail | 59.1 | 40.0 |"
+    page.write_text("<!-- results: attention_study.json table=classes -->\n<!-- /results -->\n")
+    with pytest.raises(
+        InputError, match=r"table= does not apply to a attention_study table; allowed: kind=$"
+    ):
+        update([page])
+    page.write_text("<!-- results: attention_study.json -->\n<!-- /results -->\n")
+    del study["models"]["baseline_fcn"]["test_miou"]
+    (tmp_path / "attention_study.json").write_text(json.dumps(study))
+    with pytest.raises(
+        InputError, match=r"attention_study.json has no field 'test_miou' that a attention_study table needs"
+    ):
+        update([page])
+
+
+def _augmentation() -> dict:
+    """A small ``augmentation_study.json`` in the layout ``offroad-sim study augmentation`` writes (two
+    presets, two classes)."""
+
+    def preset(label, miou, median, sky, puddle):
+        per_class = {
+            "sky": {"accuracy": 0.99, "iou": sky, "f1": 0.95},
+            "puddle": {"accuracy": 0.98, "iou": puddle, "f1": None if puddle is None else 0.5},
+        }
+        return {"label": label, "samples_per_image": 6, "train_samples": 23040, "epochs_over_samples": 1.25,
+                "checkpoint": "out/x", "wall_time_s": 372.0, "miou": miou, "per_class": per_class,
+                "path_confidence_above_99_7": {"median": median, "per_image": [median, None]}}  # fmt: skip
+
+    presets = {"crop": preset("Cropping", 0.66312, 0.35549, 0.90631, 0.49551),
+               "crop_mirror_hsv": preset("Cropping + Mirroring + HSV", 0.6013, 0.0384, 0.9043, None)}  # fmt: skip
+    return {
+        "budget": _budget(model="deeplabv3plus_resnet18", build_options={"width": 0.5}, class_set="ycor8",
+                          epochs=12, steps_per_epoch=150, samples_seen=28800, same_steps_for_every_preset=True),
+        "data": "sim_v2", "test_split": "test", "presets": presets,
+        "table2": {p: r["per_class"] for p, r in presets.items()},
+        "table3": {p: r["path_confidence_above_99_7"]["median"] for p, r in presets.items()},
+        "boxplot": "path_confidence_boxplot.png",
+    }  # fmt: skip
+
+
+def test_the_augmentation_study_tables_give_one_run_per_preset_or_per_class(tmp_path):
+    from offroad_sim.cli import main
+    from offroad_sim.errors import InputError
+    from offroad_sim.eval.report.tables import update
+
+    (tmp_path / "augmentation_study.json").write_text(json.dumps(_augmentation()))
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: augmentation_study.json -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    budget = (
+        "deeplabv3plus_resnet18 ([augmentation_study.json](augmentation_study.json)); 12 epochs x 150 steps x "
+        "batch 16 = 28,800 samples per preset, lr 0.001, width 0.5, class set `ycor8`; 3,840 training images "
+        "of `sim_v2`, scored on split `test`; seed 0; date and offroad-sim version not recorded in this file."
+    )
+    assert lines[1] == (
+        "Test mIoU (%) and median share (%) of true path pixels per test image above 99.7 % confidence, per "
+        "augmentation preset, " + budget
+    )
+    assert lines[3:8] == [
+        "| augmentation | mIoU % | median path pixels > 99.7 % |",
+        "|---|---|---|",
+        "| Cropping | 66.3 | 35.5 |",
+        "| Cropping + Mirroring + HSV | 60.1 | 3.8 |",
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    study = _augmentation()
+    study["presets"]["crop"]["path_confidence_above_99_7"]["median"] = 0.3556
+    (tmp_path / "augmentation_study.json").write_text(json.dumps(study))
+    assert main(["tables", "--check", str(page)]) == 1
+    page.write_text("<!-- results: augmentation_study.json table=classes -->\n<!-- /results -->\n")
+    update([page])
+    lines = page.read_text().splitlines()
+    assert lines[1] == "Test IoU (%) per class and augmentation preset, " + budget
+    assert lines[3:8] == [
+        "| class | Cropping | Cropping + Mirroring + HSV |",
+        "|---|---|---|",
+        "| sky | 90.6 | 90.4 |",
+        "| puddle | 49.6 | – |",  # no puddle predicted or labelled: IoU undefined (null in the JSON)
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    page.write_text("<!-- results: augmentation_study.json table=boxes -->\n<!-- /results -->\n")
+    with pytest.raises(
+        InputError,
+        match=r"results block 1: table: 'boxes' is not allowed for augmentation_study.json; allowed: presets, "
+        r"classes",
+    ) as err:
+        update([page])
+    assert str(err.value).startswith(f"{page}: ")
+    page.write_text("<!-- results: augmentation_study.json scenario=all -->\n<!-- /results -->\n")
+    with pytest.raises(
+        InputError, match=r"scenario= does not apply to a augmentation_study table; allowed: kind=, table="
     ):
         update([page])

@@ -450,21 +450,21 @@ def test_under_noisy_depth_the_rise_test_asks_a_rise_above_the_noise():
     assert naive_hits > 50 and aware_hits <= naive_hits / 4, (naive_hits, aware_hits)
 
 
-def test_a_latency_lengthens_the_tested_corridor_by_the_distance_driven_meanwhile():
-    # A box just beyond the corridor's far end at 5 m/s: out of reach without latency; with 0.3 s
-    # the corridor of the acting pose, 1.5 m on, holds it, and its distance counts from there.
+def test_under_latency_the_corridor_keeps_its_far_end_and_counts_from_the_acting_bumper():
+    # The corridor's reaction time already budgets the delay from a frame to its brake: with 0.2 s
+    # of latency at 5 m/s the far end stays where it was (a box just beyond it brakes neither), a
+    # box inside brakes both, and its distance counts from the bumper at the acting pose, 1 m on.
     far_end = CORRIDOR.front_offset_m + CORRIDOR.length_m(5.0) - TraversabilityConfig().hazard_margin_m
+    late_config = TraversabilityConfig(latency_s=0.2)
     labels, depth, _ = scene_with_box((far_end + 0.2, far_end + 1.2), (-0.3, 0.3))
+    for config in (TraversabilityConfig(), late_config):
+        assert not near_field_hazard(labels, CAMERA, speed_mps=5.0, depth=depth, config=config).detected
+    labels, depth, _ = scene_with_box((far_end - 1.5, far_end - 0.5), (-0.3, 0.3))
     base = near_field_hazard(labels, CAMERA, speed_mps=5.0, depth=depth)
-    late = near_field_hazard(
-        labels, CAMERA, speed_mps=5.0, depth=depth, config=TraversabilityConfig(latency_s=0.2)
-    )
-    assert not base.detected and late.detected
-    assert late.corridor_length_m == pytest.approx(base.corridor_length_m)  # the acting pose's corridor
-    # From the acting bumper: 1.5 m less than from the current one (the nearest counted pixel lies
-    # up to about 1 m into the box: its bottom row is dropped, rows are 0.4 m apart out there).
-    nearest = far_end + 0.2 - CORRIDOR.front_offset_m - 1.5
-    assert nearest <= late.distance_m <= nearest + 1.0
+    late = near_field_hazard(labels, CAMERA, speed_mps=5.0, depth=depth, config=late_config)
+    assert base.detected and late.detected
+    assert late.corridor_length_m == pytest.approx(base.corridor_length_m)
+    assert late.distance_m == pytest.approx(base.distance_m - 1.0, abs=1e-4)
     with pytest.raises(ValueError, match="latency_s"):
         TraversabilityConfig(latency_s=-0.1)
 
@@ -492,22 +492,26 @@ def test_under_latency_the_corridor_is_the_one_of_the_pose_the_command_acts_at()
     config = TraversabilityConfig(latency_s=0.2)
     length = CORRIDOR.length_m(6.0)
     front, end = CORRIDOR.front_offset_m, CORRIDOR.front_offset_m + length - config.hazard_margin_m
-    # Straight: the corridor runs on by the distance driven before the command acts, and reaches
-    # back to the current bumper; distances count from the bumper at the acting pose.
-    pts_x = np.array([front - 0.1, front + 0.05, end + 1.1, end + 1.3])
+    # Straight: the corridor reaches back to the current bumper (what lies before the acting pose
+    # is driven over before any command acts) and ends where the current pose's corridor ends;
+    # distances count from the bumper at the acting pose, 1.2 m on.
+    pts_x = np.array([front - 0.1, front + 0.05, end - 0.05, end + 0.1])
     inside, ahead = in_corridor(pts_x, np.zeros(4), length, config, 6.0, 0.0)
     assert inside.tolist() == [False, True, True, False]
     assert ahead[1] == pytest.approx(front + 0.05 - 1.2)
-    # On a left bend it follows the bend: the point the corridor reaches at the acting pose lies
-    # left of the straight corridor of the current heading, and a point straight ahead of the
-    # current heading, where that corridor ran off the bend, is out.
-    dx, dy, yaw = acting_pose(6.0, 0.5, 0.2)
-    far = end - 0.2  # straight ahead of the acting pose
+    # On a left bend it follows the bend: a point ahead of the acting pose, left of the straight
+    # corridor of the current heading, is in; one straight ahead of the current heading, where
+    # that corridor ran off the bend, is out.
+    speed, yaw_rate = 8.0, 0.5
+    length = CORRIDOR.length_m(speed)
+    end = front + length - config.hazard_margin_m
+    dx, dy, yaw = acting_pose(speed, yaw_rate, 0.2)
+    far = end - speed * 0.2 - 0.2  # straight ahead of the acting pose, inside its far end
     ahead_of_acting = (dx + far * math.cos(yaw), dy + far * math.sin(yaw))
     half = CORRIDOR.half_width_m - config.hazard_side_margin_m
     assert ahead_of_acting[1] > half  # the straight corridor would miss it
-    xs, ys = np.array([ahead_of_acting[0], end + 1.0]), np.array([ahead_of_acting[1], -0.6])
-    inside, _ = in_corridor(xs, ys, length, config, 6.0, 0.5)
+    xs, ys = np.array([ahead_of_acting[0], end - 2.0]), np.array([ahead_of_acting[1], -0.6])
+    inside, _ = in_corridor(xs, ys, length, config, speed, yaw_rate)
     assert inside.tolist() == [True, False]
     # No latency: the corridor of before, to the bit.
     plain = TraversabilityConfig()

@@ -226,9 +226,9 @@ def pilot_config(
     with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
     (``TraversabilityConfig.hazard_needs_rise``). With a ``rig``, the pilot knows its sensor as its
     designers would: the stereo depth error (the rise test asks a rise above it at each range) and
-    the latency (the corridor tested is longer by the distance driven before a command acts); the
-    ideal rig changes nothing. ``rise_sigmas`` replaces how many standard deviations of that
-    depth error a rise must clear.
+    the latency (the corridor tested is that of the pose a command acts at, see
+    ``TraversabilityConfig.latency_s``); the ideal rig changes nothing. ``rise_sigmas`` replaces
+    how many standard deviations of that depth error a rise must clear.
 
     Raises:
         InputError: a gate outside [0, 1], a negative ``rise_sigmas``.

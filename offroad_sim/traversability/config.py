@@ -67,8 +67,11 @@ class TraversabilityConfig:
             the confirmation of far rocks and logs so that three 7 m/s stop cases of the braking
             suite hit (docs/sensing.md).
         latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
-            is longer by the distance driven meanwhile (``speed * latency_s``), so a brake acts
-            where it would have acted without the latency.
+            is the one of the pose the command acts at (on the arc driven meanwhile), reaching
+            back to the current bumper, with its far end where the current pose's corridor ends:
+            the corridor's ``reaction_time_s`` (0.5 s) already budgets the delay from a frame to
+            its brake. (Up to 0.2.0 the far end moved on by ``speed * latency_s`` as well: under
+            ``zed2i`` that braked for rocks 0.1-0.2 s before the scorer's corridor reached them.)
         corridor: the stopping corridor tested for hazards.
     """
 

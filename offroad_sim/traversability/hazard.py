@@ -332,12 +332,12 @@ def in_corridor(
     ``hazard_side_margin_m`` inside its sides. With ``latency_s``, it is the corridor of the pose the
     vehicle will have when this frame's command acts (:func:`acting_pose`: on its current arc, so
     on a bend it follows the bend instead of running straight off it), reaching back to the
-    current bumper (what lies in between is driven over before any command acts), and distances
-    are from the bumper at that pose. ``near_slack_m`` lets points that far behind the bumper in.
+    current bumper (what lies in between is driven over before any command acts) and ending
+    where the current pose's corridor ends (its reaction time budgets the latency); distances are
+    from the bumper at the acting pose. ``near_slack_m`` lets points that far behind the bumper in.
     """
     corridor = config.corridor
     front = corridor.front_offset_m
-    far_end = front + max(length_m - config.hazard_margin_m, 0.0)
     half_width = corridor.half_width_m - config.hazard_side_margin_m
     back = 0.0
     if config.latency_s > 0.0:
@@ -345,5 +345,6 @@ def in_corridor(
         c, s = math.cos(yaw), math.sin(yaw)
         x, y = c * (x - dx) + s * (y - dy), c * (y - dy) - s * (x - dx)
         back = max(0.0, speed_mps) * config.latency_s
+    far_end = front + max(length_m - config.hazard_margin_m - back, 0.0)
     inside = (np.abs(y) <= half_width) & (x >= front - back - near_slack_m) & (x <= far_end)
     return inside, x

@@ -554,3 +554,41 @@ def test_the_augmentation_study_tables_give_one_run_per_preset_or_per_class(tmp_
         InputError, match=r"scenario= does not apply to a augmentation_study table; allowed: kind=, table="
     ):
         update([page])
+
+
+def test_pilot_variant_lines_give_one_row_per_variant_over_several_files(tmp_path, capsys):
+    from offroad_sim.cli import main
+
+    def line(v, scenario, seed, pb=0, just=0, coll=0, km=0.1):
+        return json.dumps({"scenario": scenario, "seed": seed, "v": v, "km": km, "pb": pb, "just": just,
+                           "coll": coll, "goal": scenario != "rock_on_trail", "missed": 0})  # fmt: skip
+
+    (tmp_path / "a.jsonl").write_text("\n".join([
+        line("arc", "trail_rough", 7100, pb=2), line("arc", "trail_rough", 7101, pb=1, km=0.25),
+        line("arc", "rock_on_trail", 7100, just=1), line("arc", "rock_on_trail", 7101, coll=1),
+        line("run3", "trail_rough", 7100), line("run3", "rock_on_trail", 7100, just=2),
+    ]) + "\n")  # fmt: skip
+    (tmp_path / "b.jsonl").write_text(line("mem2", "trail_rough", 7102, pb=4) + "\n")
+    page = tmp_path / "page.md"
+    page.write_text("<!-- results: a.jsonl,b.jsonl -->\n<!-- /results -->\n")
+    assert main(["tables", str(page)]) == 0
+    lines = page.read_text().splitlines()
+    assert lines[1] == (
+        "Pilot variants of `tools/tune_pilot.py` ([a.jsonl](a.jsonl), [b.jsonl](b.jsonl)); 7 episodes on world "
+        "seeds 7100-7102; rig `zed2i`; date and offroad-sim version not recorded in these files."
+    )
+    assert lines[3:9] == [
+        "| pilot | trail_rough phantom brakes | rock_on_trail |",
+        "|---|---|---|",
+        "| `arc` | 3 in 0.35 km (2 worlds) | 1/2 stops, 1 collisions |",
+        "| `run3` | 0 in 0.10 km (1 worlds) | 1/1 stops, 0 collisions |",
+        "| `mem2` | 4 in 0.10 km (1 worlds) | 0/0 stops, 0 collisions |",
+        "<!-- /results -->",
+    ]
+    assert main(["tables", "--check", str(page)]) == 0
+    (tmp_path / "b.jsonl").write_text(line("mem2", "trail_rough", 7102, pb=5) + "\n")
+    assert main(["tables", "--check", str(page)]) == 1
+    (tmp_path / "b.jsonl").write_text("{not json\n")
+    capsys.readouterr()
+    assert main(["tables", str(page)]) == 2
+    assert "results block 1: b.jsonl is not JSON lines" in capsys.readouterr().err

@@ -39,6 +39,11 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
   mIoU and the median share of path pixels above 99.7 % confidence, in percent) or ``classes`` (test
   IoU per class in percent, one column per preset).
 
+* ``pilot_variants``: one or more ``.jsonl`` files of ``tools/tune_pilot.py`` (one episode a line:
+  ``scenario``, ``seed``, ``v``, ``km``, ``pb``, ``just``, ``coll``), the paths separated by commas:
+  one row per variant, in the order they first appear, with its trail_rough phantom brakes and km
+  and its rock_on_trail stops and collisions. No options.
+
 Every table starts with a provenance line: what was measured, on which world seeds and frames,
 when and with which version, as far as the JSON records it (an optional top-level ``provenance``
 object with ``seeds`` ``{scenario: [first, stop, count]}``, ``measured`` (a date),
@@ -65,7 +70,8 @@ from offroad_sim.io import atomic_write
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
 KINDS = ("driving", "seg_scenarios", "seg_classes", "suite", "closed_loop_study", "stereo_study",
-         "attention_study", "augmentation_study")  # fmt: skip
+         "attention_study", "augmentation_study", "pilot_variants")  # fmt: skip
+VARIANT_KEYS = {"scenario", "seed", "v", "km", "pb", "just", "coll"}  # of a tools/tune_pilot.py episode line
 
 
 def _f(x: float, digits: int = 2) -> str:
@@ -134,6 +140,7 @@ OPTIONS = {
     "stereo_study": ("scenario",),
     "attention_study": (),
     "augmentation_study": ("table",),
+    "pilot_variants": (),
 }
 # Row and column labels of a closed-loop study table; an offline ``iou_<class>`` is "<class> IoU".
 OFFLINE_LABELS = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy", "ece": "ECE",
@@ -178,7 +185,9 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
     if wanted is not None and wanted not in KINDS:
         raise InputError(f"{where}: kind: {wanted!r} is not allowed; allowed: {', '.join(KINDS)}")
     kind = None
-    if isinstance(data, list) or (isinstance(data, dict) and "suite" in data and "summary" in data):
+    if _variant_episodes(data) is not None:
+        kind = "pilot_variants"
+    elif isinstance(data, list) or (isinstance(data, dict) and "suite" in data and "summary" in data):
         parts = data if isinstance(data, list) else [data]
         if parts and all(isinstance(d, dict) and "suite" in d and "summary" in d for d in parts):
             kind = "suite"
@@ -207,7 +216,8 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
             "segmentation record (scenarios: {name: {miou, iou}}), an eval-seg metrics.json (per_class), "
             "suite results (suite, summary; several separated by commas), a closed-loop study.json "
             "(study: closed_loop, correlations), a stereo study's stereo.json (bins, sgbm_subpixel_px), an "
-            "attention_study.json (budget, models), an augmentation_study.json (budget, presets)"
+            "attention_study.json (budget, models), an augmentation_study.json (budget, presets), "
+            "tools/tune_pilot.py episode lines (.jsonl: scenario, seed, v, km, pb, just, coll)"
         )
     if wanted is not None and wanted != kind:
         raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
@@ -649,9 +659,42 @@ def render_augmentation(
     return "\n".join([line, "", *_table(head, rows)]) + "\n"
 
 
+def _variant_episodes(data: Any) -> list[dict[str, Any]] | None:
+    """The episode lines of one ``.jsonl`` file (a list of dicts) or of several (a list of such lists),
+    as one list, when every line has :data:`VARIANT_KEYS`; else None."""
+    if not isinstance(data, list) or not data:
+        return None
+    rows = [r for part in data for r in part] if all(isinstance(d, list) for d in data) else data
+    ok = rows and all(isinstance(r, dict) and r.keys() >= VARIANT_KEYS for r in rows)
+    return rows if ok else None
+
+
+def render_variants(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
+    """The Markdown of a pilot-variants block: provenance line, blank line, one row per variant
+    (trail_rough phantom brakes in km driven; rock_on_trail stops and collisions), newline."""
+    rows = _variant_episodes(data)
+    order = list(dict.fromkeys(r["v"] for r in rows))
+    table = []
+    for v in order:
+        trail = [r for r in rows if r["v"] == v and r["scenario"] == "trail_rough"]
+        rocks = [r for r in rows if r["v"] == v and r["scenario"] == "rock_on_trail"]
+        table.append([
+            f"`{v}`",
+            f"{sum(r['pb'] for r in trail)} in {_f(sum(r['km'] for r in trail))} km ({len(trail)} worlds)",
+            f"{sum(r['just'] > 0 for r in rocks)}/{len(rocks)} stops, {sum(r['coll'] for r in rocks)} collisions",
+        ])  # fmt: skip
+    seeds = sorted({r["seed"] for r in rows})
+    files = ", ".join(f"[{Path(n).name}]({n})" for n in source.split(","))
+    line = (f"Pilot variants of `tools/tune_pilot.py` ({files}); {len(rows)} episodes on world seeds "
+            f"{seeds[0]}-{seeds[-1]}; rig `zed2i`; date and offroad-sim version not recorded in these files.")  # fmt: skip
+    head = ["pilot", "trail_rough phantom brakes", "rock_on_trail"]
+    return "\n".join([line, "", *_table(head, table)]) + "\n"
+
+
 RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes,
              "suite": render_suite, "closed_loop_study": render_study, "stereo_study": render_stereo,
-             "attention_study": render_attention, "augmentation_study": render_augmentation}  # fmt: skip
+             "attention_study": render_attention, "augmentation_study": render_augmentation,
+             "pilot_variants": render_variants}  # fmt: skip
 
 
 def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:
@@ -675,10 +718,15 @@ def _load(markdown: Path, name: str, where: str) -> Any:
     src = (markdown.parent / name).resolve()
     if not src.is_file():
         raise InputError(f"{where}: {name} does not exist (relative to {markdown.parent})")
+    text = src.read_text(encoding="utf-8")
     try:
-        return json.loads(src.read_text(encoding="utf-8"))
+        if src.suffix == ".jsonl":  # one JSON document a line
+            return [json.loads(line) for line in text.splitlines() if line.strip()]
+        return json.loads(text)
     except json.JSONDecodeError as e:
-        raise InputError(f"{where}: {name} is not JSON: {e}") from None
+        raise InputError(
+            f"{where}: {name} is not JSON{' lines' if src.suffix == '.jsonl' else ''}: {e}"
+        ) from None
 
 
 def regenerate(markdown: Path) -> tuple[str, int]:

@@ -3,6 +3,7 @@ and the one YAML reader of the strict input files."""
 
 from __future__ import annotations
 
+import datetime
 import importlib
 import json
 import os
@@ -142,3 +143,8 @@ def load_entry_point(entry_point: str, flag: str, error: type[Exception] = Value
         return getattr(mod, attr)
     except AttributeError:
         raise error(f"{flag}: {module!r} has no {attr!r} ({entry_point!r})") from None
+
+
+def utc_date() -> str:
+    """Today's UTC date, ``YYYY-MM-DD``: when a run was measured."""
+    return datetime.datetime.now(datetime.timezone.utc).date().isoformat()

@@ -17,7 +17,6 @@ here and in ``offroad-sim tables``.
 
 from __future__ import annotations
 
-import datetime
 import math
 from collections.abc import Sequence
 from dataclasses import replace
@@ -27,7 +26,7 @@ from typing import Any
 from tqdm import tqdm
 
 from offroad_sim import __version__
-from offroad_sim.io import atomic_write, save_figure, write_json
+from offroad_sim.io import atomic_write, save_figure, utc_date, write_json
 from offroad_sim.perception.data.augment import PAPER_PRESETS, get_preset
 from offroad_sim.perception.data.palettes import ycor_dataset
 from offroad_sim.perception.metrics import plot_path_confidence_boxplot
@@ -103,7 +102,7 @@ def augmentation_class_table(
 
 def _provenance() -> dict[str, Any]:
     """When (UTC date) and with which offroad-sim a study ran, for the tables' provenance line."""
-    return {"measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat(),
+    return {"measured": utc_date(),
             "package_versions": [__version__]}  # fmt: skip
 
 

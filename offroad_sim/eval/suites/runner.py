@@ -12,7 +12,6 @@ numbers a case measures are the same with 1 or N workers and from run to run.
 
 from __future__ import annotations
 
-import datetime
 import math
 import time
 import xml.etree.ElementTree as ET
@@ -25,7 +24,7 @@ import numpy as np
 from offroad_sim.errors import InputError
 from offroad_sim.eval.suites import criteria
 from offroad_sim.eval.suites.spec import Case, SuiteSpec
-from offroad_sim.io import atomic_write, write_json, write_png
+from offroad_sim.io import atomic_write, utc_date, write_json, write_png
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 SIGHT_MIN_PX = 2.0  # an element is in sight once it spans this many pixels across [px]
@@ -192,7 +191,7 @@ def run_suite(
         "quick": quick,
         "stack": {**asdict(stack), "key": stack.key},
         "package_version": __version__,
-        "measured": datetime.datetime.now(datetime.timezone.utc).date().isoformat(),  # UTC date of the run
+        "measured": utc_date(),  # UTC date of the run
         "criteria": {
             "standstill_mps": criteria.STANDSTILL_MPS,
             "standstill_hold_s": criteria.STANDSTILL_HOLD_S,

@@ -10,7 +10,7 @@ from gymnasium.envs.registration import WrapperSpec
 
 from offroad_sim.envs import ENV_ID, TraversalScore
 
-__version__ = "0.2.1"
+__version__ = "0.2.2"
 __all__ = [
     "ENV_ID",
     "ObservationSpec",

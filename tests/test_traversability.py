@@ -537,3 +537,54 @@ def test_the_slope_test_allows_for_the_run_noise_of_far_pairs():
     assert raised_pixels(labels, points, valid, config)[0, 0]
     slack = np.full((8, 1), 0.5, np.float32)
     assert not raised_pixels(labels, points, valid, config, run_slack_m=slack).any()
+
+
+def test_the_run_allowance_on_trail_pixels_leaves_the_obstacle_labelled_ones_as_they_were():
+    """Flat ground under coarse stereo noise, its left half labelled trail and its right half
+    obstacle, with the rise gate: ``trail_run_sigmas`` takes rises out of the trail half only,
+    ``run_sigmas`` out of both."""
+    from offroad_sim.sensors import load_rig
+    from offroad_sim.sensors.stereo import stereo_depth
+
+    spec = dataclasses.replace(load_rig("d435").depth, subpixel_px=0.25, min_texture=0.0, max_range_m=1000.0)
+    sigma = spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m)
+    base = TraversabilityConfig(hazard_needs_rise=True, depth_sigma_per_m2=sigma)
+    rgb = np.random.default_rng(0).integers(0, 256, (CAMERA.height, CAMERA.width, 3), dtype=np.uint8)
+    ground = ray_cast(CAMERA, wall_x_m=50.0, wall_h_m=0.0)
+    labels = _trail_labels(ground)
+    labels[:, CAMERA.width // 2 :][labels[:, CAMERA.width // 2 :] == SMOOTH_TRAIL] = OBSTACLE
+    counts = {}
+    for name, config in {
+        "none": base,
+        "trail": dataclasses.replace(base, trail_run_sigmas=3.0),
+        "all": dataclasses.replace(base, run_sigmas=3.0),
+    }.items():
+        trail_rises = obstacle_rises = 0
+        for seed in range(5):
+            noisy = stereo_depth(ground, rgb, CAMERA, spec, np.random.default_rng(seed))
+            grid = near_field_hazard(labels, CAMERA, depth=noisy, config=config).grid
+            trail_rises += int(grid.raised.sum())
+            obstacle_rises += int(grid.non_traversable.sum() - grid.raised.sum())
+        counts[name] = (trail_rises, obstacle_rises)
+    assert counts["none"][0] > 10 and counts["none"][1] > 10, counts
+    assert counts["trail"][0] < counts["none"][0] / 2 and counts["trail"][1] == counts["none"][1], counts
+    assert counts["all"][0] == counts["trail"][0] and counts["all"][1] < counts["none"][1] / 2, counts
+    with pytest.raises(ValueError, match="trail_run_sigmas"):
+        TraversabilityConfig(trail_run_sigmas=-1.0)
+
+
+def test_the_run_noise_allowance_on_trail_pixels_is_opt_in_and_keyed():
+    from offroad_sim.errors import InputError
+    from offroad_sim.rollout.stack import Stack
+
+    # Off by default under every rig: the default stack keeps the key it had before the option.
+    assert Stack("a", rig="zed2i").traversability().trail_run_sigmas == 0.0
+    assert Stack("a", rig="ideal").traversability().trail_run_sigmas == 0.0
+    off = Stack("a", rig="zed2i", trail_run_sigmas=0)
+    assert off.key == Stack("a", rig="zed2i").key and "trail_run_sigmas" not in off.settings()
+    on = Stack("a", rig="zed2i", trail_run_sigmas=3)
+    assert on.traversability().trail_run_sigmas == 3.0
+    assert on.key != off.key and on.settings()["trail_run_sigmas"] == 3.0
+    assert on.record()["trail_run_sigmas"] == 3.0 and off.record()["trail_run_sigmas"] == 0.0
+    with pytest.raises(InputError, match="--trail-run-sigmas"):
+        Stack("a", rig="zed2i", trail_run_sigmas=-1).traversability()

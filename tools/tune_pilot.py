@@ -8,7 +8,10 @@ Variants (``VARIANTS``) replace fields of the stack's ``TraversabilityConfig``: 
 pilot with the arc corridor under latency and ``run_sigmas=0``; ``arc_run3`` adds the run-noise
 allowance of the slope test (3 sigma; not the default: it costs 7 m/s stops, see docs/sensing.md);
 ``mem2`` confirms a hazard in two views instead of three (the default under such rigs now). Every
-variant but ``mem2`` uses three views (``hazard_memory=3``). Measured 2026-12-18, see docs/sensing.md.
+variant but ``mem2`` uses three views (``hazard_memory=3``), and none has the run-noise allowance on
+trail-labelled pixels of 0.2.2 (``trail_run_sigmas=0``). Measured 2026-12-18 with 0.2.0, whose
+corridor under latency also moved its far end on (see docs/sensing.md); this tree's corridor keeps
+it in place, so a rerun gives other rows.
 """
 
 import dataclasses
@@ -33,7 +36,7 @@ def run(args):
     from offroad_sim.rollout.stack import Stack
 
     v = dict(VARIANTS[name])
-    st = Stack("x", perception="default", hazard_memory=v.pop("memory", 3))
+    st = Stack("x", perception="default", hazard_memory=v.pop("memory", 3), trail_run_sigmas=0)
     cfg = dataclasses.replace(st.traversability(), **v)
     rec = run_episode(
         scenario,

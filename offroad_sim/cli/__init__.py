@@ -109,6 +109,14 @@ def _add_pilot_arguments(p: argparse.ArgumentParser) -> None:
         help="pilot: a rise must clear N standard deviations of the rig's depth noise (default 3)",
     )
     p.add_argument(
+        "--trail-run-sigmas",
+        type=float,
+        default=None,
+        metavar="N",
+        help="pilot: on trail-labelled pixels the slope test allows N standard deviations of the rig's "
+        "run noise (default 0; 3 removes phantom brakes on rough trail but can delay a stop, see docs/sensing.md)",
+    )
+    p.add_argument(
         "--hazard-needs-rise",
         action=argparse.BooleanOptionalAction,
         default=None,

@@ -75,7 +75,8 @@ def _cmd_regress(args: argparse.Namespace) -> int:
            "perception_config": args.perception_config, "camera_px": args.camera_px, "hazard_memory": args.hazard_memory,
            "hazard_min_confidence": args.hazard_min_confidence, "policy": args.policy,
            "shield": args.shield, "hazard_needs_rise": args.hazard_needs_rise, "rig": args.rig,
-           "latency_ms": args.latency_ms, "driver": args.driver, "rise_sigmas": args.rise_sigmas}  # fmt: skip
+           "latency_ms": args.latency_ms, "driver": args.driver, "rise_sigmas": args.rise_sigmas,
+           "trail_run_sigmas": args.trail_run_sigmas}  # fmt: skip
     stack = stack_from_dict(raw, "regress")
     _load_user_perception(args.perception, args.perception_config)
     baseline = None
@@ -190,7 +191,7 @@ def _stack(args: argparse.Namespace):
     stack = Stack(
         "cli", args.perception, args.hazard_memory, args.hazard_min_confidence,
         getattr(args, "camera_px", 128), args.policy, args.shield, args.hazard_needs_rise, args.rig, args.latency_ms,
-        args.driver, args.perception_config, args.rise_sigmas,
+        args.driver, args.perception_config, args.rise_sigmas, args.trail_run_sigmas,
     )  # fmt: skip
     stack.sensor_rig()  # a bad --rig or --latency-ms fails here, naming it
     _load_user_perception(args.perception, args.perception_config)

@@ -41,8 +41,8 @@ from offroad_sim.sensors.rig import DEFAULT_RIG, MEASURED, Rig, RigError, load_r
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 STACK_KEYS = {"name", "perception", "perception_config", "hazard_memory", "hazard_min_confidence",
-              "hazard_needs_rise", "rise_sigmas", "camera_px", "policy", "shield", "rig", "latency_ms",
-              "driver"}  # fmt: skip
+              "hazard_needs_rise", "rise_sigmas", "trail_run_sigmas", "camera_px", "policy", "shield", "rig",
+              "latency_ms", "driver"}  # fmt: skip
 DRIVER_GROUP = "offroad_sim.drivers"  # entry-point group of driver factories, by kind
 
 # A driver factory: (stack, pilot traversability settings, hazard memory) -> Driver.
@@ -81,6 +81,10 @@ class Stack:
             beside the model file).
         rise_sigmas: how many standard deviations of the rig's depth noise a rise must clear
             (``TraversabilityConfig.rise_sigmas``; None: the default).
+        trail_run_sigmas: how many standard deviations of the rig's run noise the slope test allows
+            on trail-labelled pixels (``TraversabilityConfig.trail_run_sigmas``; None: 0, no
+            allowance). Opt-in: it removes phantom brakes on rough trail under stereo noise but can
+            delay a stop for a rock on the trail (docs/sensing.md).
     """
 
     name: str
@@ -96,6 +100,7 @@ class Stack:
     driver: str | None = None
     perception_config: str | None = None
     rise_sigmas: float | None = None
+    trail_run_sigmas: float | None = None
 
     def sensor_rig(self) -> Rig:
         """The stack's rig, loaded (see :func:`offroad_sim.sensors.load_rig`).
@@ -144,6 +149,9 @@ class Stack:
             del out["hazard_needs_rise"]
         if self.rise_sigmas is None:
             del out["rise_sigmas"]
+        out["trail_run_sigmas"] = self.traversability().trail_run_sigmas  # the behaviour, as for the memory
+        if not out["trail_run_sigmas"]:  # so that stacks without it keep the keys they had
+            del out["trail_run_sigmas"]
         if self.policy is None and not self.shield:
             del out["policy"], out["shield"]
         else:  # the weights, not only the path: a policy retrained in place is another stack
@@ -160,7 +168,7 @@ class Stack:
         :func:`pilot_config`)."""
         return pilot_config(
             self.hazard_min_confidence, hazard_needs_rise=self.needs_rise(), rig=self.sensor_rig(),
-            rise_sigmas=self.rise_sigmas,
+            rise_sigmas=self.rise_sigmas, trail_run_sigmas=self.trail_run_sigmas,
         )  # fmt: skip
 
     def memory(self) -> HazardMemoryConfig | None:
@@ -221,6 +229,7 @@ def pilot_config(
     hazard_needs_rise: bool = False,
     rig: Rig | None = None,
     rise_sigmas: float | None = None,
+    trail_run_sigmas: float | None = None,
 ) -> TraversabilityConfig:
     """The pilot's traversability settings, with the hazard confidence gate replaced if given and,
     with ``hazard_needs_rise``, predicted hazards counted only where depth shows them rising
@@ -228,10 +237,12 @@ def pilot_config(
     designers would: the stereo depth error (the rise test asks a rise above it at each range) and
     the latency (the corridor tested is that of the pose a command acts at, see
     ``TraversabilityConfig.latency_s``); the ideal rig changes nothing. ``rise_sigmas`` replaces
-    how many standard deviations of that depth error a rise must clear.
+    how many standard deviations of that depth error a rise must clear; ``trail_run_sigmas`` sets
+    the slope test's run-noise allowance on trail-labelled pixels (default 0; with exact depth it
+    has no effect).
 
     Raises:
-        InputError: a gate outside [0, 1], a negative ``rise_sigmas``.
+        InputError: a gate outside [0, 1], a negative ``rise_sigmas`` or ``trail_run_sigmas``.
     """
     config = DEFAULT_CONFIG
     if hazard_min_confidence is not None:
@@ -246,11 +257,20 @@ def pilot_config(
         if isinstance(rise_sigmas, bool) or not isinstance(rise_sigmas, (int, float)) or rise_sigmas < 0:
             raise InputError(f"--rise-sigmas: expected a number >= 0, got {rise_sigmas!r}")
         config = dataclasses.replace(config, rise_sigmas=float(rise_sigmas))
+    if trail_run_sigmas is not None and (
+        isinstance(trail_run_sigmas, bool)
+        or not isinstance(trail_run_sigmas, (int, float))
+        or trail_run_sigmas < 0
+    ):
+        raise InputError(f"--trail-run-sigmas: expected a number >= 0, got {trail_run_sigmas!r}")
     if rig is not None and rig.depth.model == "stereo":
         spec = rig.depth
         config = dataclasses.replace(
-            config, depth_sigma_per_m2=spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m)
+            config,
+            depth_sigma_per_m2=spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m),
         )
+    if trail_run_sigmas is not None:
+        config = dataclasses.replace(config, trail_run_sigmas=float(trail_run_sigmas))
     if rig is not None and rig.latency_ms != MEASURED and rig.latency_ms:
         config = dataclasses.replace(config, latency_s=float(rig.latency_ms) / 1000.0)
     return config
@@ -283,6 +303,7 @@ def pilot_settings(config: TraversabilityConfig, memory: HazardMemoryConfig | No
         "hazard_memory_frames": 0 if memory is None else memory.confirm_frames,
         "hazard_needs_rise": config.hazard_needs_rise,
         "rise_sigmas": config.rise_sigmas,
+        "trail_run_sigmas": config.trail_run_sigmas,
     }
 
 
@@ -402,6 +423,11 @@ def stack_from_dict(
         isinstance(sigmas, bool) or not isinstance(sigmas, (int, float)) or sigmas < 0
     ):
         raise _fail(error, source, f"{where}.rise_sigmas", f"expected a number >= 0, got {sigmas!r}")
+    run_sigmas = raw.get("trail_run_sigmas")
+    if run_sigmas is not None and (
+        isinstance(run_sigmas, bool) or not isinstance(run_sigmas, (int, float)) or run_sigmas < 0
+    ):
+        raise _fail(error, source, f"{where}.trail_run_sigmas", f"expected a number >= 0, got {run_sigmas!r}")
     rig = raw.get("rig", default_rig)
     latency = raw.get("latency_ms")
     if (
@@ -420,7 +446,8 @@ def stack_from_dict(
             error, source, f"{where}.driver", "a user's driver drives instead of a policy: drop policy/shield"
         )
     stack = Stack(name, perception, memory, None if gate is None else float(gate), px, policy, shield, needs_rise,
-                  str(rig), latency, driver, perception_config, None if sigmas is None else float(sigmas))  # fmt: skip
+                  str(rig), latency, driver, perception_config, None if sigmas is None else float(sigmas),
+                  None if run_sigmas is None else float(run_sigmas))  # fmt: skip
     try:
         stack.sensor_rig()
     except RigError as err:

@@ -66,6 +66,10 @@ class TraversabilityConfig:
             3 took every phantom brake out of the zed2i tuning worlds on trail_rough, but delayed
             the confirmation of far rocks and logs so that three 7 m/s stop cases of the braking
             suite hit (docs/sensing.md).
+        trail_run_sigmas: the same allowance for the pixels labelled trail only (the larger of the
+            two applies there): the ones whose rise alone can stop the vehicle on open trail. The
+            pixels labelled non-traversable keep ``run_sigmas``, so a rock or log the segmenter saw
+            is confirmed as early as before. 0 (the default): no allowance.
         latency_s: the time from a frame to the moment its command acts [s]: the corridor tested
             is the one of the pose the command acts at (on the arc driven meanwhile), reaching
             back to the current bumper, with its far end where the current pose's corridor ends:
@@ -99,6 +103,7 @@ class TraversabilityConfig:
     depth_sigma_per_m2: float = 0.0
     rise_sigmas: float = 3.0
     run_sigmas: float = 0.0
+    trail_run_sigmas: float = 0.0
     latency_s: float = 0.0
     corridor: StoppingCorridor = CORRIDOR
 
@@ -122,8 +127,19 @@ class TraversabilityConfig:
             )
         if self.hazard_needs_rise and self.obstacle_min_rise_m <= 0.0:
             raise ValueError("hazard_needs_rise needs the rise test: obstacle_min_rise_m must be > 0")
-        if min(self.depth_sigma_per_m2, self.rise_sigmas, self.run_sigmas, self.latency_s) < 0.0:
-            raise ValueError("depth_sigma_per_m2, rise_sigmas, run_sigmas and latency_s must be >= 0")
+        if (
+            min(
+                self.depth_sigma_per_m2,
+                self.rise_sigmas,
+                self.run_sigmas,
+                self.trail_run_sigmas,
+                self.latency_s,
+            )
+            < 0.0
+        ):
+            raise ValueError(
+                "depth_sigma_per_m2, rise_sigmas, run_sigmas, trail_run_sigmas and latency_s must be >= 0"
+            )
         if self.hazard_cluster_cells < 0:
             raise ValueError(f"hazard_cluster_cells must be >= 0, got {self.hazard_cluster_cells}")
 

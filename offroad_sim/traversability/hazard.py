@@ -239,10 +239,13 @@ def near_field_hazard(
                     np.float32(config.obstacle_min_rise_m),
                     np.float32(config.rise_sigmas) * sigma_pair * np.abs(ray_z),
                 )
-                if config.run_sigmas > 0.0:  # and the slope test the run noise of the pair
-                    run_slack = (np.float32(config.run_sigmas) * sigma_pair * np.hypot(ray_x, ray_y)).reshape(
-                        shape
+                run_sigmas = np.float32(config.run_sigmas)
+                if config.trail_run_sigmas > config.run_sigmas:  # more on the trail-labelled pixels
+                    run_sigmas = np.where(
+                        TRAIL_LUT[flat_labels], np.float32(config.trail_run_sigmas), run_sigmas
                     )
+                if np.any(run_sigmas > 0.0):  # and the slope test the run noise of the pair
+                    run_slack = (run_sigmas * sigma_pair * np.hypot(ray_x, ray_y)).reshape(shape)
             min_rise = min_rise.reshape(shape)
         # With hazard_needs_rise the test also decides on the pixels labelled non-traversable.
         raised = raised_pixels(

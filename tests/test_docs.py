@@ -54,7 +54,14 @@ def test_a_table_that_differs_from_its_summary_is_caught_and_regenerated(tmp_pat
     )
     assert update([page])["drifted"] == [str(page)]  # written
     text = page.read_text()
-    assert "rig `zed2i`" in text and "world seeds 18000-18059" in text and "| default | trail_rough |" in text
+    first, end, _ = json.loads((tmp_path / "run" / "summary.json").read_text())["provenance"]["seeds"][
+        "trail_rough"
+    ]
+    assert (
+        "rig `zed2i`" in text
+        and f"world seeds {first}-{end - 1}" in text
+        and "| default | trail_rough |" in text
+    )
     assert text.startswith("intro\n") and text.endswith("<!-- /results -->\ntail\n")
     assert update([page], check=True)["drifted"] == []
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())

@@ -148,3 +148,23 @@ def load_entry_point(entry_point: str, flag: str, error: type[Exception] = Value
 def utc_date() -> str:
     """Today's UTC date, ``YYYY-MM-DD``: when a run was measured."""
     return datetime.datetime.now(datetime.timezone.utc).date().isoformat()
+
+
+# The distributions whose versions can change a measurement: physics, rendering, arrays, the
+# segmenter, the stereo matcher.
+MEASURING_DISTRIBUTIONS = ("mujoco", "numpy", "torch", "opencv-python-headless")
+
+
+def library_versions() -> dict[str, str | None]:
+    """Python's version and those of :data:`MEASURING_DISTRIBUTIONS` (None: not installed): two
+    machines with other versions may measure the same stack a little differently."""
+    import importlib.metadata
+    import platform
+
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in MEASURING_DISTRIBUTIONS:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out

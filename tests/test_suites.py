@@ -268,6 +268,7 @@ def test_regress_end_to_end_with_junit_and_failure_pictures(tiny_run):
     root, suite, out, rc = tiny_run
     assert rc == 1  # the narrow gap fails, no baseline given
     doc = json.loads((out / "results.json").read_text())
+    assert doc["libraries"]["numpy"] == np.__version__ and doc["libraries"]["mujoco"]
     by_id = {c["id"]: c for c in doc["cases"]}
     assert by_id["shadow_4mps"]["passed"] and by_id["shadow_4mps"]["measured"]["braking_onsets"] == 0
     rock = by_id["rock_4mps"]
@@ -322,12 +323,14 @@ def test_baseline_exit_codes_and_update(tiny_run, tmp_path):
     doc = json.loads((out / "results.json").read_text())
     for c in doc["cases"]:
         c["passed"] = True
+    doc["libraries"]["numpy"] = "0.0"  # and measured with another numpy: named in the results
     passing = tmp_path / "passing.json"
     passing.write_text(json.dumps(doc))
     assert main([*base, "--out", str(tmp_path / "b"), "--baseline", str(passing)]) == 1
-    assert json.loads((tmp_path / "b" / "results.json").read_text())["baseline"]["regressions"] == [
-        "narrow_gap_4mps"
-    ]
+    compared = json.loads((tmp_path / "b" / "results.json").read_text())["baseline"]
+    assert compared["regressions"] == ["narrow_gap_4mps"]
+    assert compared["libraries_differ"] == {"numpy": {"baseline": "0.0", "this_run": np.__version__}}
+    assert "libraries_differ" not in json.loads((tmp_path / "a" / "results.json").read_text())["baseline"]
     # --update-baseline writes a new baseline (and needs a file to write).
     fresh = tmp_path / "new_baseline.json"
     assert main([*base, "--out", str(tmp_path / "c"), "--baseline", str(fresh), "--update-baseline"]) == 0

@@ -95,6 +95,18 @@ def _cmd_regress(args: argparse.Namespace) -> int:
                 "the comparison is of different stacks",
                 file=sys.stderr,
             )
+        other = {k: (v, doc["libraries"].get(k)) for k, v in baseline.get("libraries", {}).items()
+                 if v != doc["libraries"].get(k)}  # fmt: skip
+        if other:  # none where the baseline records no libraries (0.2.1 and older)
+            doc["baseline"]["libraries_differ"] = {
+                k: {"baseline": a, "this_run": b} for k, (a, b) in other.items()
+            }
+            print(
+                f"note: --baseline {args.baseline} was measured with other libraries ("
+                + ", ".join(f"{k} {a} here {b}" for k, (a, b) in sorted(other.items()))
+                + "): its measurements may differ a little from this run's",
+                file=sys.stderr,
+            )
     write_outputs(args.out, doc, frames, comparison)
     s = doc["summary"]
     nb = s["no_brake"]

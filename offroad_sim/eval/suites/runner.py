@@ -24,7 +24,7 @@ import numpy as np
 from offroad_sim.errors import InputError
 from offroad_sim.eval.suites import criteria
 from offroad_sim.eval.suites.spec import Case, SuiteSpec
-from offroad_sim.io import atomic_write, utc_date, write_json, write_png
+from offroad_sim.io import atomic_write, library_versions, utc_date, write_json, write_png
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 
 SIGHT_MIN_PX = 2.0  # an element is in sight once it spans this many pixels across [px]
@@ -192,6 +192,7 @@ def run_suite(
         "stack": {**asdict(stack), "key": stack.key},
         "package_version": __version__,
         "measured": utc_date(),  # UTC date of the run
+        "libraries": library_versions(),  # what measured it: other versions may move measurements a little
         "criteria": {
             "standstill_mps": criteria.STANDSTILL_MPS,
             "standstill_hold_s": criteria.STANDSTILL_HOLD_S,

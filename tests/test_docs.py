@@ -599,3 +599,13 @@ def test_pilot_variant_lines_give_one_row_per_variant_over_several_files(tmp_pat
     capsys.readouterr()
     assert main(["tables", str(page)]) == 2
     assert "results block 1: b.jsonl is not JSON lines" in capsys.readouterr().err
+
+
+def test_every_card_names_the_version_it_describes_in_its_header():
+    cards = sorted((ROOT / "policies").glob("*/*_CARD.md"))
+    assert len(cards) >= 4
+    for card in cards:
+        head = card.read_text(encoding="utf-8").splitlines()[:5]
+        line = next((h for h in head if h.startswith("**Version:**")), None)
+        assert line is not None, f"{card}: no **Version:** line in its header"
+        assert re.search(r"\d+\.\d+\.\d+", line), f"{card}: {line!r} names no version"

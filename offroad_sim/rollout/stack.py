@@ -223,6 +223,11 @@ def _policy_digest(policy: str | None) -> str | None:
     return file_digest(path)
 
 
+def _is_count_of_sigmas(value: Any) -> bool:
+    """Whether ``value`` is a number >= 0 (not a bool): a count of standard deviations."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and value >= 0
+
+
 def pilot_config(
     hazard_min_confidence: float | None = None,
     *,
@@ -253,24 +258,18 @@ def pilot_config(
         config = dataclasses.replace(config, hazard_min_confidence=float(hazard_min_confidence))
     if hazard_needs_rise:
         config = dataclasses.replace(config, hazard_needs_rise=True)
-    if rise_sigmas is not None:
-        if isinstance(rise_sigmas, bool) or not isinstance(rise_sigmas, (int, float)) or rise_sigmas < 0:
-            raise InputError(f"--rise-sigmas: expected a number >= 0, got {rise_sigmas!r}")
-        config = dataclasses.replace(config, rise_sigmas=float(rise_sigmas))
-    if trail_run_sigmas is not None and (
-        isinstance(trail_run_sigmas, bool)
-        or not isinstance(trail_run_sigmas, (int, float))
-        or trail_run_sigmas < 0
-    ):
-        raise InputError(f"--trail-run-sigmas: expected a number >= 0, got {trail_run_sigmas!r}")
+    for flag, field, value in (("--rise-sigmas", "rise_sigmas", rise_sigmas),
+                               ("--trail-run-sigmas", "trail_run_sigmas", trail_run_sigmas)):  # fmt: skip
+        if value is not None:
+            if not _is_count_of_sigmas(value):
+                raise InputError(f"{flag}: expected a number >= 0, got {value!r}")
+            config = dataclasses.replace(config, **{field: float(value)})
     if rig is not None and rig.depth.model == "stereo":
         spec = rig.depth
         config = dataclasses.replace(
             config,
             depth_sigma_per_m2=spec.disparity_sigma_px / (spec.focal_px * spec.baseline_m),
         )
-    if trail_run_sigmas is not None:
-        config = dataclasses.replace(config, trail_run_sigmas=float(trail_run_sigmas))
     if rig is not None and rig.latency_ms != MEASURED and rig.latency_ms:
         config = dataclasses.replace(config, latency_s=float(rig.latency_ms) / 1000.0)
     return config
@@ -418,16 +417,10 @@ def stack_from_dict(
         raise _fail(
             error, source, f"{where}.hazard_needs_rise", f"expected true or false, got {needs_rise!r}"
         )
-    sigmas = raw.get("rise_sigmas")
-    if sigmas is not None and (
-        isinstance(sigmas, bool) or not isinstance(sigmas, (int, float)) or sigmas < 0
-    ):
-        raise _fail(error, source, f"{where}.rise_sigmas", f"expected a number >= 0, got {sigmas!r}")
-    run_sigmas = raw.get("trail_run_sigmas")
-    if run_sigmas is not None and (
-        isinstance(run_sigmas, bool) or not isinstance(run_sigmas, (int, float)) or run_sigmas < 0
-    ):
-        raise _fail(error, source, f"{where}.trail_run_sigmas", f"expected a number >= 0, got {run_sigmas!r}")
+    sigmas, run_sigmas = raw.get("rise_sigmas"), raw.get("trail_run_sigmas")
+    for key, value in (("rise_sigmas", sigmas), ("trail_run_sigmas", run_sigmas)):
+        if value is not None and not _is_count_of_sigmas(value):
+            raise _fail(error, source, f"{where}.{key}", f"expected a number >= 0, got {value!r}")
     rig = raw.get("rig", default_rig)
     latency = raw.get("latency_ms")
     if (

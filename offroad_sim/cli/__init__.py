@@ -16,6 +16,7 @@ from offroad_sim.cli.driving import (
     _cmd_regress,
     _cmd_report,
     _cmd_tables,
+    _cmd_train_brake,
     _cmd_train_policy,
 )
 from offroad_sim.cli.perception import (
@@ -474,6 +475,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_train_policy)
 
     p = sub.add_parser(
+        "train-brake",
+        help="train a learned brake head beside a policy (predicts the ground-truth hazard in the corridor)",
+    )
+    p.add_argument(
+        "--policy", default="default", metavar="DIR|default", help="the base policy (steer, throttle)"
+    )
+    _add_perception_arguments(p, "default", "the labels the head and the policy see")
+    p.add_argument(
+        "--rig", default=DEFAULT_RIG, metavar="NAME|FILE", help=f"sensor rig (default: {DEFAULT_RIG})"
+    )
+    p.add_argument(
+        "--mix", default="rock_on_trail=3,cases=3,trail_rough=1,shadow_trail=1,trail_easy=1", metavar="NAME=W,...",
+        help="scenario mix the recorded episodes are drawn from (cases: braking-style case worlds of our own)",
+    )  # fmt: skip
+    p.add_argument("--seeds", default="23000:24000", help="training world seeds A:B")
+    p.add_argument("--episodes", type=_positive_int, default=120, help="episodes recorded per round")
+    p.add_argument("--rounds", type=_positive_int, default=2, help="round 0: teacher brakes; later: the head")
+    p.add_argument("--epochs", type=_positive_int, default=8, help="training epochs per round")
+    p.add_argument("--on", type=float, default=0.5, help="brake at a hazard probability of at least this")
+    p.add_argument("--off", type=float, default=0.3, help="release below this")
+    p.add_argument(
+        "--confirm-steps", type=_positive_int, default=1, help="steps at or above --on before braking"
+    )
+    p.add_argument(
+        "--release-steps", type=_positive_int, default=3, help="steps below --off before releasing"
+    )
+    p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
+    p.add_argument(
+        "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="the policy folder to write (with the head)")
+    p.add_argument("--resume", action="store_true", help="reuse the rounds already recorded in OUT/frames")
+    p.set_defaults(func=_cmd_train_brake)
+
+    p = sub.add_parser(
         "bench", help="measure env, closed-loop, render, segmenter and PPO speed; print and write JSON"
     )
     p.add_argument("--scenario", default="trail_easy")
@@ -508,6 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for the records
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

@@ -217,3 +217,23 @@ def _load_user_perception(perception: str, config: str | None) -> None:
 
     if perception_kind(perception) in ("file", "entry_point"):
         make_segmenter(perception, lambda: None, config)
+
+
+def _cmd_train_brake(args: argparse.Namespace) -> int:
+    from offroad_sim.learn.brake_head import BrakeHeadConfig, BrakeTrainConfig, train_brake
+
+    seeds = _seed_range(args.seeds)
+    out = Path(args.out)
+    if (out / "frames").exists() and not args.resume:
+        raise InputError(f"--out: {out} holds recorded frames already; add --resume or choose another folder")
+    head = BrakeHeadConfig(
+        on=args.on, off=args.off, confirm_steps=args.confirm_steps, release_steps=args.release_steps
+    )
+    cfg = BrakeTrainConfig(
+        out=out, policy=args.policy, perception=args.perception, rig=args.rig, mix=args.mix,
+        seeds=(seeds.start, seeds.stop), episodes=args.episodes, rounds=args.rounds, epochs=args.epochs,
+        workers=args.workers, camera_px=args.camera_px, seed=args.seed, head=head, command="offroad-sim " + " ".join(args.argv),
+    )  # fmt: skip
+    result = train_brake(cfg)
+    print(f"wrote {result['out']} ({result['rounds'][-1]['frames']} frames)")
+    return 0

@@ -62,6 +62,7 @@ MAX_START_SPEED_MPS = 15.0  # fastest start speed reset(options={"speed_mps": ..
 BUDGET_SPEED_MPS = 3.0  # the step budget lets a trail be driven at this mean speed [m/s]
 STATE_LOW = np.array([-20.0, -10.0, -np.pi, -np.pi, -1.0, -1.0], dtype=np.float32)
 STATE_HIGH = -STATE_LOW
+DEFAULT_CONTROL_HZ = 10.0  # control rate of a TrailNav env [Hz]
 
 
 def _seed_range(value: str | tuple[int, int] | None) -> tuple[int, int] | None:
@@ -117,7 +118,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         camera_width: int = 128,
         camera_height: int = 128,
         render_mode: str | None = None,
-        control_hz: float = 10.0,
+        control_hz: float = DEFAULT_CONTROL_HZ,
         terminate_on_collision: bool = True,
         shadows: str | None = None,
         chase_width: int = 320,

@@ -34,6 +34,7 @@ from offroad_sim.envs.segmentation_obs import (
 )
 from offroad_sim.errors import InputError
 from offroad_sim.io import temp_sibling, write_json
+from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs
 from offroad_sim.perception.runtime.segmenter import Segmentation
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.stack import Stack, register_driver
@@ -101,12 +102,14 @@ class LoadedPolicy:
         spec: what it sees.
         meta: its ``policy.json`` (empty for a model still in training).
         name: folder name.
+        brake_head: the learned brake beside the policy (``policy.json``'s ``brake_head``), or None.
     """
 
     model: Any
     spec: ObservationSpec
     meta: dict[str, Any]
     name: str
+    brake_head: BrakeHead | None = None
 
     def __post_init__(self) -> None:
         self.deadband = brake_deadband(self.meta, self.name)  # [-]: see apply_brake_deadband
@@ -155,6 +158,13 @@ def read_policy_meta(folder: Path) -> dict[str, Any]:
     except InputError as exc:
         raise PolicyError(str(exc)) from None
     brake_deadband(meta, meta_path)
+    if "brake_head" in meta:
+        try:
+            config = BrakeHeadConfig.from_dict(meta["brake_head"], str(meta_path))
+        except InputError as exc:
+            raise PolicyError(str(exc)) from None
+        if not (folder / config.file).is_file():
+            raise PolicyError(f"{meta_path}: brake_head.file: {folder / config.file} is missing")
     return meta
 
 
@@ -173,7 +183,13 @@ def load_policy(path_or_default: str | Path = "default") -> LoadedPolicy:
     except Exception as exc:  # a corrupt zip, a foreign pickle: the user's file, not our bug
         raise PolicyError(f"{folder / MODEL_FILE}: cannot load a {meta['algorithm']} model ({exc})") from None
     check_spaces(model.observation_space, spec.space(), folder / MODEL_FILE)
-    return LoadedPolicy(model, spec, meta, folder.name)
+    head = None
+    if "brake_head" in meta:
+        try:
+            head = BrakeHead.load(folder, meta["brake_head"], str(folder / META_FILE))
+        except InputError as exc:
+            raise PolicyError(str(exc)) from None
+    return LoadedPolicy(model, spec, meta, folder.name, head)
 
 
 def save_model(model, path: str | Path) -> Path:
@@ -256,6 +272,7 @@ class PolicyStep:
     segmentation: Segmentation
     observation: dict[str, np.ndarray]
     shield_braking: bool
+    head_braking: bool = False
 
 
 class PolicyDriver:
@@ -290,9 +307,13 @@ class PolicyDriver:
         self._events: list[dict[str, Any]] = []
 
     def reset(self, env: gym.Env) -> None:
-        self.builder = PolicyObservation(
-            self.policy.spec, check_dict_space(env.observation_space, "--policy")
-        )
+        frame_hw = check_dict_space(env.observation_space, "--policy")
+        self.builder = PolicyObservation(self.policy.spec, frame_hw)
+        self.head_inputs = None
+        if self.policy.brake_head is not None:
+            self.head_inputs = BrakeInputs(frame_hw)
+            self.policy.brake_head.check_frame(frame_hw, self.policy.name)
+            self.policy.brake_head.reset()
         if self.use_shield:
             if self.shield is None:
                 self.shield = BrakingShield(env, self.config, self.memory_config)
@@ -303,6 +324,10 @@ class PolicyDriver:
         seg = segment(self.segmenter, obs)
         pobs = self.builder.observe(seg, obs)
         action = self.policy.act(pobs)
+        head = self.policy.brake_head
+        head_braking = head is not None and head.step(self.head_inputs.observe(seg, obs))
+        if head_braking:
+            action[1] = min(float(action[1]), head.config.brake)
         braking = False
         if self.shield is not None:
             was_active = self.shield.active
@@ -314,7 +339,7 @@ class PolicyDriver:
                     self._events.append({"kind": "shield_brake", "t": round(float(info["time_s"]), 3),
                                          "x": float(info["x"]), "y": float(info["y"]),
                                          "speed_mps": float(info["speed_mps"])})  # fmt: skip
-        self.last_step = PolicyStep(action, seg, pobs, braking)
+        self.last_step = PolicyStep(action, seg, pobs, braking, head_braking)
         return action
 
     def pop_events(self) -> list[dict[str, Any]]:

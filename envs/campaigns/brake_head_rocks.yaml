@@ -1,0 +1,11 @@
+# The learned brake head (no shield) on 100 rock_on_trail worlds, 300 steps each (a rock blocks the
+# trail: stopping before it is the expected behaviour), seeds 25000-25099 under the default rig;
+# never used in training (23000-23999) or for choosing its thresholds (24000-24019).
+#   offroad-sim evaluate --campaign envs/campaigns/brake_head_rocks.yaml --out runs/brake_head_rocks --workers 2
+#   offroad-sim report runs/brake_head_rocks --out docs/campaign_brake_head_rocks
+campaign: brake_head_rocks
+scenarios: [rock_on_trail]
+seeds: "25000:25100"
+max_steps: 300
+stacks:
+  - {name: policy_brake, policy: policies/policy_brake, perception: default}

@@ -1,0 +1,593 @@
+"""A learned brake beside a policy: a classifier that predicts, from what the vehicle senses, whether
+the ground-truth stopping corridor holds a hazard, and brakes hard while it does.
+
+The policy regresses ``[steer, throttle_brake]``; a regressed brake is a shallow dip wherever the
+policy is unsure, and every dip below the onset threshold is a braking onset (a phantom brake when
+the corridor is clear). The brake head makes the stop a decision instead: a small CNN reads the
+segmenter's label maps (the newest two frames), its confidence and the rig's sensed depth, cropped
+to the image band the corridor can appear in, plus the speed, and outputs the probability that the
+scorer's ``hazard_ahead`` is true now. Above ``on`` for ``confirm_steps`` control steps the command
+becomes ``brake`` (full braking); it is released after ``release_steps`` steps below ``off``.
+
+Ground truth is the label in training only (the scorer's own corridor, so a brake the head learns is
+the brake the scorer calls justified); it never reaches the head's input.
+
+Training (:func:`record_frames`, :func:`fit`, ``offroad-sim train-brake``) records the head's inputs
+and the label while the base policy drives a weighted scenario mix: round 0 with a teacher that
+brakes on the ground truth (so the data hold the stops a working head makes), later rounds with the
+head of the previous round braking (DAgger: the states the head's own errors lead to).
+
+A policy folder with a head has ``brake_head.pt`` and a ``brake_head`` section in ``policy.json``
+(:class:`BrakeHeadConfig`); :class:`~offroad_sim.learn.policy.PolicyDriver` applies it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from offroad_sim.classes import NUM_CLASSES
+from offroad_sim.errors import InputError
+from offroad_sim.io import atomic_write, write_json
+
+HEAD_FILE = "brake_head.pt"
+FRAMES = 2  # label maps the head sees, the newest last
+ROW_FROM = 0.25  # the crop: rows from this fraction of the image height to the bottom
+COL_FROM, COL_TO = 0.125, 0.875  # columns between these fractions of the width (the corridor's band)
+DEPTH_SCALE_DM = 100.0  # depth [dm] / this: 10 m = 1
+SPEED_SCALE_MPS = 10.0
+
+
+@dataclass(frozen=True)
+class BrakeHeadConfig:
+    """When the head brakes, as written in ``policy.json``'s ``brake_head``.
+
+    Attributes:
+        on: brake when the hazard probability is at least this for ``confirm_steps`` steps.
+        off: release after ``release_steps`` steps below this (hysteresis, ``off`` <= ``on``).
+        confirm_steps, release_steps: control steps [-].
+        brake: the ``throttle_brake`` command while braking (-1 = full braking).
+        file: the network's weights beside ``policy.json``.
+    """
+
+    on: float = 0.5
+    off: float = 0.3
+    confirm_steps: int = 1
+    release_steps: int = 3
+    brake: float = -1.0
+    file: str = HEAD_FILE
+
+    def __post_init__(self) -> None:
+        for name in ("on", "off"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v < 1.0:
+                raise InputError(f"brake_head.{name}: expected a probability in (0, 1), got {v!r}")
+        if self.off > self.on:
+            raise InputError(f"brake_head.off: expected at most on ({self.on}), got {self.off}")
+        for name in ("confirm_steps", "release_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 50:
+                raise InputError(f"brake_head.{name}: expected a whole number in 1..50, got {v!r}")
+        b = self.brake
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not -1.0 <= b <= -0.2:
+            raise InputError(f"brake_head.brake: expected a number in [-1, -0.2], got {b!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, raw: Any, source: str) -> BrakeHeadConfig:
+        """From ``policy.json``'s ``brake_head``; InputError naming ``source`` and the key otherwise."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if not isinstance(raw, dict):
+            raise InputError(
+                f"{source}: brake_head: expected a mapping with {', '.join(sorted(fields))}, got {raw!r}"
+            )
+        unknown = sorted(set(raw) - fields)
+        if unknown:
+            raise InputError(
+                f"{source}: brake_head.{unknown[0]}: unknown key; allowed: {', '.join(sorted(fields))}"
+            )
+        try:
+            return cls(**raw)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
+
+
+def crop_box(height: int, width: int) -> tuple[slice, slice]:
+    """Rows and columns of a (height, width) camera image the head reads [px]."""
+    return slice(int(round(ROW_FROM * height)), height), slice(
+        int(round(COL_FROM * width)), int(round(COL_TO * width))
+    )
+
+
+class BrakeInputs:
+    """The head's input of each step of one episode: ``labels`` (FRAMES, h, w) uint8 class ids, the
+    newest last; ``confidence`` (1, h, w) uint8 (max softmax x 255; 255 for the oracle); ``depth``
+    (1, h, w) uint8 decimetres (0 = invalid); ``speed`` (1,) float32 [m/s]. Crops of the camera
+    image (:func:`crop_box`), at its full resolution."""
+
+    def __init__(self, frame_hw: tuple[int, int]) -> None:
+        self.rows, self.cols = crop_box(*frame_hw)
+        self._history: np.ndarray | None = None
+
+    def clear(self) -> None:
+        self._history = None
+
+    def observe(self, seg, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        labels = np.asarray(seg.labels)[self.rows, self.cols].astype(np.uint8)
+        if self._history is None:
+            self._history = np.repeat(labels[None], FRAMES, axis=0)
+        else:
+            self._history = np.concatenate([self._history[1:], labels[None]])
+        conf = seg.confidence
+        conf = (np.full(labels.shape, 255, np.uint8) if conf is None
+                else np.rint(np.asarray(conf)[self.rows, self.cols] * 255.0).astype(np.uint8))  # fmt: skip
+        if "depth_dm" not in obs:
+            raise InputError("brake head: the env gives no depth_dm (make it with obs_type='dict')")
+        depth = np.asarray(obs["depth_dm"])
+        depth = depth[..., 0] if depth.ndim == 3 else depth
+        return {
+            "labels": self._history.copy(),
+            "confidence": conf[None],
+            "depth": depth[self.rows, self.cols][None].astype(np.uint8),
+            "speed": np.array([obs["state"][0]], np.float32),
+        }
+
+
+class BrakeNet(nn.Module):
+    """One-hot labels, confidence and depth -> a strided CNN -> with the speed -> one logit."""
+
+    def __init__(self, height: int, width: int, channels: int = 24) -> None:
+        super().__init__()
+        self.height, self.width, self.channels = height, width, channels
+        self.conv = nn.Sequential(
+            nn.Conv2d(FRAMES * NUM_CLASSES + 2, channels, kernel_size=4, stride=4),
+            nn.ReLU(),
+            nn.Conv2d(channels, 2 * channels, kernel_size=3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(2 * channels, 2 * channels, kernel_size=3, padding=1),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            n = self.conv(torch.zeros(1, FRAMES * NUM_CLASSES + 2, height, width)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(n + 1, 64), nn.ReLU(), nn.Linear(64, 1))
+
+    def forward(self, labels, confidence, depth, speed) -> torch.Tensor:
+        """Logits (B,) of (B, FRAMES, h, w) ids, (B, 1, h, w) confidence and depth (uint8), (B, 1) speed."""
+        ids = torch.arange(NUM_CLASSES, dtype=labels.dtype, device=labels.device).view(1, 1, -1, 1, 1)
+        onehot = (labels.unsqueeze(2) == ids).flatten(1, 2).float()  # B, F * C, h, w
+        x = torch.cat([onehot, confidence.float() / 255.0, depth.float() / DEPTH_SCALE_DM], dim=1)
+        z = self.conv(x)
+        return self.fc(torch.cat([z, speed.float() / SPEED_SCALE_MPS], dim=1)).squeeze(-1)
+
+    def probability(self, inputs: dict[str, np.ndarray]) -> float:
+        """The hazard probability of one step's :class:`BrakeInputs`."""
+        with torch.no_grad():
+            t = {k: torch.as_tensor(v)[None] for k, v in inputs.items()}
+            return float(torch.sigmoid(self(t["labels"], t["confidence"], t["depth"], t["speed"]))[0])
+
+
+def save_net(net: BrakeNet, path: str | Path) -> Path:
+    """The network's weights and shape, atomically."""
+    blob = {
+        "height": net.height,
+        "width": net.width,
+        "channels": net.channels,
+        "state_dict": net.state_dict(),
+    }
+    return atomic_write(path, lambda p: torch.save(blob, p))
+
+
+def load_net(path: str | Path) -> BrakeNet:
+    """A network written by :func:`save_net`; InputError naming the file otherwise."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        net = BrakeNet(int(blob["height"]), int(blob["width"]), int(blob["channels"]))
+        net.load_state_dict(blob["state_dict"])
+    except Exception as exc:  # a missing, corrupt or foreign file: the user's, not our bug
+        raise InputError(f"{path}: not a brake head ({type(exc).__name__}: {exc})") from None
+    net.eval()
+    return net
+
+
+class BrakeHead:
+    """The head as it drives: probability, then the on/off hysteresis of :class:`BrakeHeadConfig`."""
+
+    def __init__(self, net: BrakeNet, config: BrakeHeadConfig) -> None:
+        self.net, self.config = net, config
+        self.braking, self.probability = False, 0.0
+        self._above = self._below = 0
+
+    @classmethod
+    def load(cls, folder: str | Path, raw: Any, source: str) -> BrakeHead:
+        config = BrakeHeadConfig.from_dict(raw, source)
+        return cls(load_net(Path(folder) / config.file), config)
+
+    def reset(self) -> None:
+        self.braking, self.probability = False, 0.0
+        self._above = self._below = 0
+
+    def check_frame(self, frame_hw: tuple[int, int], where: Any) -> None:
+        """Raises InputError when a camera of ``frame_hw`` gives crops of another size than the net's."""
+        rows, cols = crop_box(*frame_hw)
+        got = (len(range(*rows.indices(frame_hw[0]))), len(range(*cols.indices(frame_hw[1]))))
+        if got != (self.net.height, self.net.width):
+            raise InputError(
+                f"{where}: brake_head: trained on {self.net.height}x{self.net.width} px crops, but a "
+                f"{frame_hw[1]}x{frame_hw[0]} px camera gives {got[0]}x{got[1]} (drive at the camera size it was trained at)"
+            )
+
+    def step(self, inputs: dict[str, np.ndarray]) -> bool:
+        """Whether to brake this step."""
+        p = self.probability = self.net.probability(inputs)
+        c = self.config
+        if self.braking:
+            self._below = self._below + 1 if p < c.off else 0
+            if self._below >= c.release_steps:
+                self.braking, self._above = False, 0
+        else:
+            self._above = self._above + 1 if p >= c.on else 0
+            if self._above >= c.confirm_steps:
+                self.braking, self._below = True, 0
+        return self.braking
+
+
+# --- training ---------------------------------------------------------------------------------
+
+INPUT_KEYS = ("labels", "confidence", "depth", "speed")
+
+
+@dataclass
+class BrakeFrames:
+    """Recorded head inputs with their labels.
+
+    Attributes:
+        inputs: ``{key: (N, ...)}`` of :class:`BrakeInputs`.
+        hazard: (N,) bool, the scorer's ``hazard_ahead`` at the state observed.
+        distance_m: (N,) float32, ground-truth distance to the nearest hazard in the corridor [m] (inf).
+        episode: (N,) int32 episode index.
+    """
+
+    inputs: dict[str, np.ndarray]
+    hazard: np.ndarray
+    distance_m: np.ndarray
+    episode: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.hazard)
+
+    @classmethod
+    def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
+        parts = [p for p in parts if len(p)]
+        offset, episodes = 0, []
+        for p in parts:
+            episodes.append(p.episode + offset)
+            offset += int(p.episode.max()) + 1
+        return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in INPUT_KEYS},
+                   np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
+                   np.concatenate(episodes).astype(np.int32))  # fmt: skip
+
+    def save(self, path: str | Path) -> Path:
+        arrays = {f"in_{k}": v for k, v in self.inputs.items()}
+        return atomic_write(path, lambda p: np.savez_compressed(
+            p.open("wb"), hazard=self.hazard, distance_m=self.distance_m, episode=self.episode, **arrays))  # fmt: skip
+
+    @classmethod
+    def load(cls, path: str | Path) -> BrakeFrames:
+        with np.load(path) as z:
+            return cls({k: z[f"in_{k}"] for k in INPUT_KEYS}, z["hazard"], z["distance_m"], z["episode"])
+
+
+class BrakeRecorder:
+    """Drives a base policy with a brake, and records the head's inputs and the label every step.
+
+    The brake is the ground truth's (``head=None``: the teacher, braking while ``hazard_ahead``) or a
+    :class:`BrakeHead`'s. Its ``act`` follows the :class:`~offroad_sim.rollout.driver.Driver` protocol.
+    """
+
+    def __init__(self, policy, perception: str, head: BrakeHead | None = None, perception_config: str | None = None,
+                 brake: float = -1.0) -> None:  # fmt: skip
+        from offroad_sim.envs.segmentation_obs import resolve_segmenter
+
+        self.policy, self.head, self.brake = policy, head, brake
+        self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
+        self.segmenter = resolve_segmenter(perception, perception_config)
+        self.frames: list[dict[str, np.ndarray]] = []
+        self.hazard: list[bool] = []
+        self.distance: list[float] = []
+
+    def reset(self, env) -> None:
+        from offroad_sim.envs.segmentation_obs import PolicyObservation, check_dict_space
+
+        hw = check_dict_space(env.observation_space, "train-brake")
+        self.builder = PolicyObservation(self.policy.spec, hw)
+        self.inputs = BrakeInputs(hw)
+        if self.head is not None:
+            self.head.reset()
+        self.frames, self.hazard, self.distance = [], [], []
+
+    def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        from offroad_sim.envs.segmentation_obs import segment
+
+        seg = segment(self.segmenter, obs)
+        action = self.policy.act(self.builder.observe(seg, obs))
+        x = self.inputs.observe(seg, obs)
+        self.frames.append(x)
+        self.hazard.append(bool(info["hazard_ahead"]))
+        self.distance.append(float(info["hazard_distance_m"]))
+        brake = self.head.step(x) if self.head is not None else bool(info["hazard_ahead"])
+        if brake:
+            action[1] = min(float(action[1]), self.brake)
+        return action
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def record_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
+    (folder or ``default``), ``perception``, ``rig``, ``camera_px``, ``head`` (a policy folder whose
+    head brakes, or None for the teacher), ``stop_patience_s``."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.learn.mix import StopWatch, case_options
+    from offroad_sim.learn.policy import load_policy
+    from offroad_sim.rollout import run_driver
+
+    px, rig = job["camera_px"], job["rig"]
+    env_key = f"env/{job['scenario']}/{px}/{rig}"
+    if env_key not in _WORKER:
+        _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
+                                    camera_height=px, rig=rig)  # fmt: skip
+    for key in ("policy", "head"):
+        if job[key] is not None and f"{key}/{job[key]}" not in _WORKER:
+            _WORKER[f"{key}/{job[key]}"] = load_policy(job[key])
+    head = None
+    if job["head"] is not None:
+        loaded = _WORKER[f"head/{job['head']}"]
+        head = loaded.brake_head
+    driver = BrakeRecorder(_WORKER[f"policy/{job['policy']}"], job["perception"], head)
+    case = job.get("case")
+    env = _WORKER[env_key]
+    watch = StopWatch(job["stop_patience_s"], env.unwrapped.control_dt)
+    watch.reset(case["speed_mps"] if case else 0.0)
+    rec = run_driver(env, driver, seed=job["seed"], options=case_options(case, job["seed"]) if case else None,
+                     until=lambda v: watch.update(v.info["speed_mps"]))  # fmt: skip
+    inputs = {k: np.stack([f[k] for f in driver.frames]) for k in INPUT_KEYS}
+    return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
+            "score": rec.score}  # fmt: skip
+
+
+def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[BrakeFrames, list[dict]]:
+    """Runs :func:`record_job` jobs in the worker pool; the frames in job order and each episode's score.
+
+    Raises:
+        RuntimeError: a job failed (its error is in the message).
+    """
+    from offroad_sim.rollout import run_jobs
+
+    results: dict[int, dict] = {}
+    for i, res in run_jobs(record_job, jobs, workers=workers, desc=desc):
+        if "error" in res:
+            raise RuntimeError(f"brake frames {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
+        results[i] = res
+    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.full(len(r["hazard"]), i, np.int32))
+             for i, (_, r) in enumerate(sorted(results.items()))]  # fmt: skip
+    return BrakeFrames.concat(parts), [r["score"] for _, r in sorted(results.items())]
+
+
+def _batch(frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:
+    return {k: torch.as_tensor(frames.inputs[k][idx]) for k in INPUT_KEYS}
+
+
+def predict(
+    net: BrakeNet, frames: BrakeFrames, idx: np.ndarray | None = None, batch: int = 512
+) -> np.ndarray:
+    """Hazard probabilities of ``frames`` (or of the rows ``idx``)."""
+    idx = np.arange(len(frames)) if idx is None else idx
+    out = np.empty(len(idx), np.float32)
+    net.eval()
+    with torch.no_grad():
+        for s in range(0, len(idx), batch):
+            b = _batch(frames, idx[s : s + batch])
+            out[s : s + batch] = torch.sigmoid(
+                net(b["labels"], b["confidence"], b["depth"], b["speed"])
+            ).numpy()
+    return out
+
+
+def rates(prob: np.ndarray, hazard: np.ndarray, threshold: float) -> dict[str, float]:
+    """Recall (share of hazard frames at or above ``threshold``) and false-positive rate (share of clear
+    frames at or above it)."""
+    pos, neg = hazard.astype(bool), ~hazard.astype(bool)
+    hit = prob >= threshold
+    return {"threshold": threshold, "recall": float(hit[pos].mean()) if pos.any() else float("nan"),
+            "false_positive_rate": float(hit[neg].mean()) if neg.any() else float("nan")}  # fmt: skip
+
+
+def lead_steps(latency_ms: float, control_dt_s: float) -> int:
+    """Control steps from a frame to the step whose end its command acts at, less one: a command
+    computed at step t acts ``latency_ms`` later, and the scorer judges its onset at the end of step
+    ``t + lead + 1`` from the corridor at ``t + lead`` and ``t + lead + 1``."""
+    return int(math.floor(latency_ms / 1000.0 / control_dt_s + 1e-9))
+
+
+def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
+    """The head's target per frame: whether a brake commanded now would be judged justified, i.e. the
+    corridor holds a hazard at step ``t + lead`` or ``t + lead + 1`` of the same episode (an
+    episode's last value stands for the steps past its end). A hazard that lasts one step before the
+    command acts is no reason to brake."""
+    out = np.zeros(len(frames), bool)
+    for ep in np.unique(frames.episode):
+        idx = np.flatnonzero(frames.episode == ep)
+        h = frames.hazard[idx]
+        n = len(h)
+        at = np.minimum(np.arange(n) + lead, n - 1)
+        out[idx] = h[at] | h[np.minimum(at + 1, n - 1)]
+    return out
+
+
+def fit(
+    frames: BrakeFrames, *, lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
+    val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None, progress: bool = True,
+) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
+    """Trains a :class:`BrakeNet` on ``frames`` against :func:`brake_labels` (binary cross-entropy,
+    positives weighed by the class ratio); episodes split into train and validation. Returns the net
+    and per-epoch ``{"epoch", "train_loss", "val_loss", "val": [rates at 0.5, 0.7, 0.9]}``."""
+    from tqdm import tqdm
+
+    target = brake_labels(frames, lead)
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    episodes = np.unique(frames.episode)
+    val_eps = rng.choice(episodes, size=max(1, int(len(episodes) * val_fraction)), replace=False)
+    is_val = np.isin(frames.episode, val_eps)
+    train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    h, w = frames.inputs["labels"].shape[2:]
+    net = net or BrakeNet(int(h), int(w))
+    labels = torch.as_tensor(target.astype(np.float32))
+    pos = float(target[train_idx].mean())
+    pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    history = []
+    for epoch in tqdm(range(epochs), desc="brake head", unit="epoch", disable=not progress):
+        net.train()
+        order = rng.permutation(train_idx)
+        total = 0.0
+        for s in range(0, len(order), batch_size):
+            idx = order[s : s + batch_size]
+            b = _batch(frames, idx)
+            logit = net(b["labels"], b["confidence"], b["depth"], b["speed"])
+            loss = F.binary_cross_entropy_with_logits(logit, labels[idx], pos_weight=pos_weight)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        prob = predict(net, frames, val_idx)
+        y = target[val_idx]
+        val_loss = float(F.binary_cross_entropy(torch.as_tensor(prob).clamp(1e-6, 1 - 1e-6),
+                                                torch.as_tensor(y.astype(np.float32))))  # fmt: skip
+        history.append({"epoch": epoch + 1, "train_loss": total / max(len(train_idx), 1), "val_loss": val_loss,
+                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9)]})  # fmt: skip
+    net.eval()
+    return net, history
+
+
+# --- the training run (``offroad-sim train-brake``) ---------------------------------------------
+
+
+@dataclass(frozen=True)
+class BrakeTrainConfig:
+    """A ``train-brake`` run: see :func:`train_brake`. ``seeds`` is a half-open world-seed range."""
+
+    out: Path
+    policy: str = "default"
+    perception: str = "default"
+    rig: str = "zed2i"
+    mix: str = "rock_on_trail=3,cases=3,trail_rough=1,shadow_trail=1,trail_easy=1"
+    seeds: tuple[int, int] = (23000, 24000)
+    episodes: int = 120
+    rounds: int = 2
+    epochs: int = 8
+    workers: int = 2
+    camera_px: int = 128
+    seed: int = 0
+    head: BrakeHeadConfig = BrakeHeadConfig()
+    stop_patience_s: float = 4.0
+    command: str = ""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name, lo in (("episodes", 1), ("rounds", 1), ("epochs", 1), ("workers", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise InputError(f"--{name}: expected a whole number >= {lo}, got {v!r}")
+        a, b = self.seeds
+        if not 0 <= a < b:
+            raise InputError(f"--seeds: expected A:B with 0 <= A < B, got {a}:{b}")
+
+
+def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[str, Any]) -> Path:
+    """``cfg.out`` as a policy folder: the base policy's model and ``policy.json`` with ``brake_head``
+    (and ``brake_training``: what made it); the head's weights beside them. Each file atomically."""
+    import shutil
+
+    from offroad_sim.learn.policy import META_FILE, MODEL_FILE, read_policy_meta
+    from offroad_sim.resources import policy_dir
+
+    base = policy_dir(cfg.policy)
+    meta = read_policy_meta(base)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / MODEL_FILE).exists():
+        atomic_write(out / MODEL_FILE, lambda p: shutil.copyfile(base / MODEL_FILE, p))
+    save_net(net, out / cfg.head.file)
+    meta = {**meta, "stage": "brake_head", "base_policy": cfg.policy, "brake_head": cfg.head.to_dict(),
+            "brake_training": training}  # fmt: skip
+    write_json(out / META_FILE, meta)
+    return out
+
+
+def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
+    """Records ``cfg.rounds`` rounds of ``cfg.episodes`` episodes of the base policy on the mix (round 0
+    braking on the ground truth, each later round on the previous round's head), fits a head on all
+    rounds so far after each, and writes ``cfg.out`` as a policy folder. A round whose frames are
+    already in ``OUT/frames`` is not recorded again (``--resume``)."""
+    import json
+    import time
+
+    from tqdm import tqdm
+
+    from offroad_sim.envs.trail_nav import DEFAULT_CONTROL_HZ
+    from offroad_sim.learn.mix import ScenarioMix
+    from offroad_sim.learn.train import demo_entries
+    from offroad_sim.sensors.rig import MEASURED, load_rig
+
+    mix = ScenarioMix.parse(cfg.mix)
+    latency = load_rig(cfg.rig).latency_ms
+    lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
+    out = Path(cfg.out)
+    t0 = time.time()
+    parts, rounds = [], []
+    for k in range(cfg.rounds):
+        path = out / "frames" / f"round_{k}.npz"
+        if not path.exists():
+            jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
+                     "camera_px": cfg.camera_px, "head": None if k == 0 else str(out),
+                     "stop_patience_s": cfg.stop_patience_s}
+                    for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
+            frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            frames.save(path)
+            write_json(path.with_suffix(".scores.json"), scores)
+        parts.append(BrakeFrames.load(path))
+        fit_path = path.with_suffix(".fit.json")
+        if (out / "frames" / f"round_{k + 1}.npz").exists():  # resumed: this round's head is not needed again
+            rounds.append(json.loads(fit_path.read_text()) if fit_path.exists() else
+                          {"round": k, "frames": sum(len(f) for f in parts), "history": None})  # fmt: skip
+            continue
+        data = BrakeFrames.concat(parts)
+        net, history = fit(data, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress)
+        rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
+                       "history": history})  # fmt: skip
+        write_json(fit_path, rounds[-1])
+        last = history[-1]["val"]
+        tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
+                   + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
+        training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
+                    "rounds": rounds, "perception": cfg.perception, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
+                    "wall_s": time.time() - t0, "command": cfg.command}  # fmt: skip
+        write_policy_with_head(cfg, net, training)
+    return {"out": str(out), "rounds": rounds}

@@ -1,0 +1,180 @@
+"""The learned brake head: its inputs, its on/off hysteresis, a policy folder with a head, and
+``train-brake`` end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from offroad_sim.cli import main
+from offroad_sim.envs.segmentation_obs import ObservationSpec
+from offroad_sim.errors import InputError
+from offroad_sim.learn.brake_head import (
+    FRAMES,
+    BrakeFrames,
+    BrakeHead,
+    BrakeHeadConfig,
+    BrakeInputs,
+    BrakeNet,
+    crop_box,
+    fit,
+    save_net,
+)
+from offroad_sim.learn.policy import META_FILE, PolicyDriver, PolicyError, load_policy
+from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.rollout import run_driver
+from tests.test_policy import constant_policy, dict_env
+
+
+def fixed_net(height: int, width: int, probability: float) -> BrakeNet:
+    """A real BrakeNet whose output is ``probability`` whatever it sees (last layer zeroed, bias set)."""
+    net = BrakeNet(height, width)
+    with torch.no_grad():
+        net.fc[-1].weight.zero_()
+        net.fc[-1].bias.fill_(math.log(probability / (1.0 - probability)))
+    return net.eval()
+
+
+def with_head(folder, probability: float, camera_px: int = 128, **config) -> object:
+    """Adds a head of constant ``probability`` to a policy folder, for a ``camera_px`` camera."""
+    rows, cols = crop_box(camera_px, camera_px)
+    save_net(fixed_net(rows.stop - rows.start, cols.stop - cols.start, probability), folder / "brake_head.pt")
+    meta = json.loads((folder / META_FILE).read_text())
+    meta["brake_head"] = BrakeHeadConfig(**config).to_dict()
+    (folder / META_FILE).write_text(json.dumps(meta))
+    return folder
+
+
+def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndarray]:
+    return {"labels": np.zeros((FRAMES, h, w), np.uint8), "confidence": np.zeros((1, h, w), np.uint8),
+            "depth": np.zeros((1, h, w), np.uint8), "speed": np.array([speed], np.float32)}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("raw", "needle"),
+    [
+        ({"on": 1.5}, "brake_head.on"),
+        ({"on": 0.4, "off": 0.6}, "brake_head.off"),
+        ({"confirm_steps": 0}, "brake_head.confirm_steps"),
+        ({"brake": 0.5}, "brake_head.brake"),
+        ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
+        ("yes", "expected a mapping"),
+    ],
+)
+def test_bad_head_settings_name_the_file_and_key(raw, needle):
+    with pytest.raises(InputError, match=needle) as err:
+        BrakeHeadConfig.from_dict(raw, "p/policy.json")
+    assert "p/policy.json" in str(err.value)
+
+
+def test_the_head_brakes_after_confirm_steps_and_releases_after_release_steps():
+    net = BrakeNet(24, 24)
+    head = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=2, release_steps=3))
+    bias = net.fc[-1].bias
+    with torch.no_grad():
+        net.fc[-1].weight.zero_()
+
+    def at(p: float) -> bool:
+        with torch.no_grad():
+            bias.fill_(math.log(p / (1 - p)))
+        return head.step(inputs_of())
+
+    assert [at(0.9), at(0.5), at(0.9), at(0.9)] == [False, False, False, True]  # two in a row above `on`
+    assert head.probability == pytest.approx(0.9, abs=1e-5)
+    assert [at(0.5), at(0.2), at(0.2), at(0.5), at(0.2), at(0.2), at(0.2)] == [True] * 6 + [False]
+    head.reset()
+    assert not head.braking and at(0.9) is False
+
+
+def test_inputs_are_the_corridor_band_at_full_resolution_with_a_frame_history():
+    h = w = 32
+    inputs = BrakeInputs((h, w))
+    rows, cols = crop_box(h, w)
+    labels = np.arange(h * w).reshape(h, w) % 8
+    obs = {"depth_dm": np.full((h, w, 1), 42, np.uint8), "state": np.array([2.5, 0, 0, 0, 0, 0], np.float32)}
+    first = inputs.observe(Segmentation(labels=labels), obs)
+    assert first["labels"].shape == (FRAMES, rows.stop - rows.start, cols.stop - cols.start)
+    np.testing.assert_array_equal(first["labels"][0], labels[rows, cols])  # the history starts filled
+    assert (first["confidence"] == 255).all() and (first["depth"] == 42).all() and first["speed"][0] == 2.5
+    probs = np.full((h, w, 8), 0.5 / 7, np.float32)
+    probs[..., 0] = 0.5
+    second = inputs.observe(Segmentation(labels=(labels + 1) % 8, probabilities=probs), obs)
+    np.testing.assert_array_equal(second["labels"][0], labels[rows, cols])  # oldest first
+    np.testing.assert_array_equal(second["labels"][-1], ((labels + 1) % 8)[rows, cols])
+    assert (second["confidence"] == 128).all()
+
+
+def test_a_head_that_sees_a_hazard_stops_the_policy_and_one_that_does_not_changes_nothing(tmp_path):
+    spec = ObservationSpec(size_px=16, frames=1)
+    plain = constant_policy(tmp_path / "plain", spec, steer=0.0, throttle=0.6)
+    never = with_head(constant_policy(tmp_path / "never", spec, steer=0.0, throttle=0.6), 0.01, camera_px=64)
+    always = with_head(constant_policy(tmp_path / "always", spec, steer=0.0, throttle=0.6), 0.99, camera_px=64)
+    env = dict_env(px=64)
+    runs = {f.name: run_driver(env, PolicyDriver(f, "oracle"), seed=3, max_steps=40) for f in (plain, never, always)}
+    np.testing.assert_array_equal(runs["plain"].trajectory, runs["never"].trajectory)
+    assert runs["plain"].score["distance_m"] > 5.0
+    assert runs["always"].score["distance_m"] < 0.5  # full braking from the first step
+    env.close()
+    loaded = load_policy(always)
+    assert loaded.brake_head is not None and loaded.brake_head.config.on == 0.5
+
+
+def test_bad_head_folders_are_refused_naming_the_problem(tmp_path):
+    spec = ObservationSpec(size_px=16, frames=1)
+    folder = with_head(constant_policy(tmp_path / "p", spec, steer=0.0, throttle=0.6), 0.5)
+    meta = json.loads((folder / META_FILE).read_text())
+    (folder / META_FILE).write_text(json.dumps({**meta, "brake_head": {**meta["brake_head"], "on": 2}}))
+    with pytest.raises(PolicyError, match="brake_head.on"):
+        load_policy(folder)
+    (folder / META_FILE).write_text(json.dumps(meta))
+    (folder / "brake_head.pt").write_bytes(b"garbage")
+    with pytest.raises(InputError, match="not a brake head"):
+        load_policy(folder)
+    (folder / "brake_head.pt").unlink()
+    with pytest.raises(PolicyError, match="brake_head.file"):
+        load_policy(folder)
+    small = with_head(constant_policy(tmp_path / "small", spec, steer=0.0, throttle=0.6), 0.5, camera_px=64)
+    env = dict_env(px=32)
+    with pytest.raises(InputError, match="48x48 px crops"):
+        run_driver(env, PolicyDriver(small, "oracle"), max_steps=2)
+    env.close()
+
+
+def test_fitting_separates_frames_that_differ_in_what_lies_ahead():
+    rng = np.random.default_rng(0)
+    n, h, w = 256, 24, 24
+    labels = np.full((n, FRAMES, h, w), 1, np.uint8)  # trail everywhere
+    hazard = rng.random(n) < 0.3
+    labels[hazard, :, 10:16, 9:15] = 7  # an obstacle blob ahead in the hazard frames
+    frames = BrakeFrames({"labels": labels, "confidence": np.full((n, 1, h, w), 255, np.uint8),
+                          "depth": np.full((n, 1, h, w), 50, np.uint8), "speed": np.full((n, 1), 4.0, np.float32)},
+                         hazard, np.where(hazard, 5.0, np.inf).astype(np.float32), np.arange(n, dtype=np.int32))  # fmt: skip
+    net, history = fit(frames, epochs=6, batch_size=32, progress=False)
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+    at_half = history[-1]["val"][0]
+    assert at_half["recall"] == 1.0 and at_half["false_positive_rate"] == 0.0
+
+
+def test_train_brake_end_to_end_records_stops_and_resumes(tmp_path, capsys):
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    out = tmp_path / "braking"
+    args = ["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
+            "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "1", "--workers", "1",
+            "--camera-px", "64", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    first = BrakeFrames.load(out / "frames" / "round_0.npz")
+    scores = json.loads((out / "frames" / "round_0.scores.json").read_text())
+    assert first.hazard.any() and scores[0]["collisions"] == 0  # the teacher stopped for the rock
+    assert first.inputs["speed"][first.hazard].min() < 0.3
+    meta = json.loads((out / META_FILE).read_text())
+    assert meta["brake_head"]["file"] == "brake_head.pt" and meta["base_policy"] == str(base)
+    assert len(meta["brake_training"]["rounds"]) == 2 and "train-brake" in meta["brake_training"]["command"]
+    assert load_policy(out).brake_head is not None
+    stamp = (out / "frames" / "round_1.npz").stat().st_mtime_ns
+    assert main(args) == 2 and "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 0
+    assert (out / "frames" / "round_1.npz").stat().st_mtime_ns == stamp  # not recorded again

@@ -112,9 +112,14 @@ def test_a_head_that_sees_a_hazard_stops_the_policy_and_one_that_does_not_change
     spec = ObservationSpec(size_px=16, frames=1)
     plain = constant_policy(tmp_path / "plain", spec, steer=0.0, throttle=0.6)
     never = with_head(constant_policy(tmp_path / "never", spec, steer=0.0, throttle=0.6), 0.01, camera_px=64)
-    always = with_head(constant_policy(tmp_path / "always", spec, steer=0.0, throttle=0.6), 0.99, camera_px=64)
+    always = with_head(
+        constant_policy(tmp_path / "always", spec, steer=0.0, throttle=0.6), 0.99, camera_px=64
+    )
     env = dict_env(px=64)
-    runs = {f.name: run_driver(env, PolicyDriver(f, "oracle"), seed=3, max_steps=40) for f in (plain, never, always)}
+    runs = {
+        f.name: run_driver(env, PolicyDriver(f, "oracle"), seed=3, max_steps=40)
+        for f in (plain, never, always)
+    }
     np.testing.assert_array_equal(runs["plain"].trajectory, runs["never"].trajectory)
     assert runs["plain"].score["distance_m"] > 5.0
     assert runs["always"].score["distance_m"] < 0.5  # full braking from the first step

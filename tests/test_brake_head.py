@@ -160,7 +160,9 @@ def test_fitting_separates_frames_that_differ_in_what_lies_ahead():
                          hazard, np.where(hazard, 5.0, np.inf).astype(np.float32), np.arange(n, dtype=np.int32))  # fmt: skip
     net, history = fit(frames, epochs=6, batch_size=32, progress=False)
     assert history[-1]["train_loss"] < history[0]["train_loss"]
-    at_half = history[-1]["val"][0]
+    kept = [h for h in history if h.get("kept")]
+    assert len(kept) == 1 and kept[0]["val_loss"] == min(h["val_loss"] for h in history)
+    at_half = kept[0]["val"][0]
     assert at_half["recall"] == 1.0 and at_half["false_positive_rate"] == 0.0
 
 

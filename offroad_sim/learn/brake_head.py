@@ -161,7 +161,7 @@ class BrakeNet(nn.Module):
         )
         with torch.no_grad():
             n = self.conv(torch.zeros(1, FRAMES * NUM_CLASSES + 2, height, width)).shape[1]
-        self.fc = nn.Sequential(nn.Linear(n + 1, 64), nn.ReLU(), nn.Linear(64, 1))
+        self.fc = nn.Sequential(nn.Linear(n + 1, 64), nn.ReLU(), nn.Dropout(0.3), nn.Linear(64, 1))
 
     def forward(self, labels, confidence, depth, speed) -> torch.Tensor:
         """Logits (B,) of (B, FRAMES, h, w) ids, (B, 1, h, w) confidence and depth (uint8), (B, 1) speed."""
@@ -383,7 +383,7 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
         if "error" in res:
             raise RuntimeError(f"brake frames {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
         results[i] = res
-    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.full(len(r["hazard"]), i, np.int32))
+    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32))
              for i, (_, r) in enumerate(sorted(results.items()))]  # fmt: skip
     return BrakeFrames.concat(parts), [r["score"] for _, r in sorted(results.items())]
 
@@ -441,11 +441,15 @@ def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
 
 def fit(
     frames: BrakeFrames, *, lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
-    val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None, progress: bool = True,
+    weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None,
+    progress: bool = True,
 ) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
     """Trains a :class:`BrakeNet` on ``frames`` against :func:`brake_labels` (binary cross-entropy,
-    positives weighed by the class ratio); episodes split into train and validation. Returns the net
-    and per-epoch ``{"epoch", "train_loss", "val_loss", "val": [rates at 0.5, 0.7, 0.9]}``."""
+    positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
+    band being symmetric); episodes split into train and validation, and the epoch with the lowest
+    validation loss is kept (the nets overfit the few hundred episodes of a run within a few epochs).
+    Returns the net and per-epoch ``{"epoch", "train_loss", "val_loss", "val": [rates at 0.5, 0.7,
+    0.9, 0.95]}``, with ``"kept": True`` on the epoch returned."""
     from tqdm import tqdm
 
     target = brake_labels(frames, lead)
@@ -460,8 +464,9 @@ def fit(
     labels = torch.as_tensor(target.astype(np.float32))
     pos = float(target[train_idx].mean())
     pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    history = []
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    history: list[dict[str, Any]] = []
+    best: tuple[float, dict[str, torch.Tensor]] | None = None
     for epoch in tqdm(range(epochs), desc="brake head", unit="epoch", disable=not progress):
         net.train()
         order = rng.permutation(train_idx)
@@ -469,6 +474,8 @@ def fit(
         for s in range(0, len(order), batch_size):
             idx = order[s : s + batch_size]
             b = _batch(frames, idx)
+            if rng.random() < 0.5:
+                b = {k: v.flip(-1) if v.ndim == 4 else v for k, v in b.items()}
             logit = net(b["labels"], b["confidence"], b["depth"], b["speed"])
             loss = F.binary_cross_entropy_with_logits(logit, labels[idx], pos_weight=pos_weight)
             opt.zero_grad()
@@ -480,7 +487,12 @@ def fit(
         val_loss = float(F.binary_cross_entropy(torch.as_tensor(prob).clamp(1e-6, 1 - 1e-6),
                                                 torch.as_tensor(y.astype(np.float32))))  # fmt: skip
         history.append({"epoch": epoch + 1, "train_loss": total / max(len(train_idx), 1), "val_loss": val_loss,
-                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9)]})  # fmt: skip
+                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9, 0.95)]})  # fmt: skip
+        if best is None or val_loss < best[0]:
+            best = (val_loss, {k: v.detach().clone() for k, v in net.state_dict().items()})
+            kept = epoch
+    net.load_state_dict(best[1])
+    history[kept]["kept"] = True
     net.eval()
     return net, history
 
@@ -583,7 +595,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
                        "history": history})  # fmt: skip
         write_json(fit_path, rounds[-1])
-        last = history[-1]["val"]
+        last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,

@@ -30,19 +30,28 @@ from offroad_sim.rollout import run_driver
 from tests.test_policy import constant_policy, dict_env
 
 
-def fixed_net(height: int, width: int, probability: float) -> BrakeNet:
-    """A real BrakeNet whose output is ``probability`` whatever it sees (last layer zeroed, bias set)."""
-    net = BrakeNet(height, width)
-    with torch.no_grad():
-        net.fc[-1].weight.zero_()
-        net.fc[-1].bias.fill_(math.log(probability / (1.0 - probability)))
+def camera(px: int) -> tuple:
+    return (px, px, 60.0, 12.0, 1.6)  # the shipped scenarios' camera at px x px
+
+
+def fixed_net(px: int, probability: float) -> BrakeNet:
+    """A real BrakeNet for a ``px`` camera whose output is ``probability`` whatever it sees (its score
+    layer's weights zeroed, its bias set)."""
+    rows, cols = crop_box(px, px)
+    net = BrakeNet(rows.stop - rows.start, cols.stop - cols.start, camera(px))
+    set_probability(net, probability)
     return net.eval()
+
+
+def set_probability(net: BrakeNet, probability: float) -> None:
+    with torch.no_grad():
+        net.score.weight.zero_()
+        net.score.bias.fill_(math.log(probability / (1.0 - probability)))
 
 
 def with_head(folder, probability: float, camera_px: int = 128, **config) -> object:
     """Adds a head of constant ``probability`` to a policy folder, for a ``camera_px`` camera."""
-    rows, cols = crop_box(camera_px, camera_px)
-    save_net(fixed_net(rows.stop - rows.start, cols.stop - cols.start, probability), folder / "brake_head.pt")
+    save_net(fixed_net(camera_px, probability), folder / "brake_head.pt")
     meta = json.loads((folder / META_FILE).read_text())
     meta["brake_head"] = BrakeHeadConfig(**config).to_dict()
     (folder / META_FILE).write_text(json.dumps(meta))
@@ -72,15 +81,11 @@ def test_bad_head_settings_name_the_file_and_key(raw, needle):
 
 
 def test_the_head_brakes_after_confirm_steps_and_releases_after_release_steps():
-    net = BrakeNet(24, 24)
+    net = fixed_net(32, 0.5)
     head = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=2, release_steps=3))
-    bias = net.fc[-1].bias
-    with torch.no_grad():
-        net.fc[-1].weight.zero_()
 
     def at(p: float) -> bool:
-        with torch.no_grad():
-            bias.fill_(math.log(p / (1 - p)))
+        set_probability(net, p)
         return head.step(inputs_of())
 
     assert [at(0.9), at(0.5), at(0.9), at(0.9)] == [False, False, False, True]  # two in a row above `on`
@@ -88,6 +93,21 @@ def test_the_head_brakes_after_confirm_steps_and_releases_after_release_steps():
     assert [at(0.5), at(0.2), at(0.2), at(0.5), at(0.2), at(0.2), at(0.2)] == [True] * 6 + [False]
     head.reset()
     assert not head.braking and at(0.9) is False
+
+
+def test_the_net_sees_the_point_the_depth_puts_in_each_pixel():
+    rows, cols = crop_box(128, 128)
+    net = BrakeNet(rows.stop - rows.start, cols.stop - cols.start, camera(128))
+    # the crop's bottom centre pixel at the flat-ground depth lies on the ground: height ~0
+    f = 64 / math.tan(math.radians(30))
+    v = (127.5 - 64) / f
+    th = math.radians(12)
+    down_per_m = math.sin(th) + v * math.cos(th)
+    assert net.ray[0, 2, -1, 48].item() == pytest.approx(down_per_m, rel=1e-5)
+    ground_depth = 1.6 / down_per_m  # planar depth of the ground seen there [m]
+    assert 1.6 - ground_depth * net.ray[0, 2, -1, 48].item() == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(InputError, match="does not come from"):
+        BrakeNet(10, 10, camera(128))
 
 
 def test_inputs_are_the_corridor_band_at_full_resolution_with_a_frame_history():
@@ -144,7 +164,7 @@ def test_bad_head_folders_are_refused_naming_the_problem(tmp_path):
         load_policy(folder)
     small = with_head(constant_policy(tmp_path / "small", spec, steer=0.0, throttle=0.6), 0.5, camera_px=64)
     env = dict_env(px=32)
-    with pytest.raises(InputError, match="48x48 px crops"):
+    with pytest.raises(InputError, match="trained on a 64x64 px camera"):
         run_driver(env, PolicyDriver(small, "oracle"), max_steps=2)
     env.close()
 
@@ -158,7 +178,7 @@ def test_fitting_separates_frames_that_differ_in_what_lies_ahead():
     frames = BrakeFrames({"labels": labels, "confidence": np.full((n, 1, h, w), 255, np.uint8),
                           "depth": np.full((n, 1, h, w), 50, np.uint8), "speed": np.full((n, 1), 4.0, np.float32)},
                          hazard, np.where(hazard, 5.0, np.inf).astype(np.float32), np.arange(n, dtype=np.int32))  # fmt: skip
-    net, history = fit(frames, epochs=6, batch_size=32, progress=False)
+    net, history = fit(frames, camera=camera(32), epochs=15, batch_size=32, lr=3e-3, progress=False)
     assert history[-1]["train_loss"] < history[0]["train_loss"]
     kept = [h for h in history if h.get("kept")]
     assert len(kept) == 1 and kept[0]["val_loss"] == min(h["val_loss"] for h in history)

@@ -42,7 +42,6 @@ HEAD_FILE = "brake_head.pt"
 FRAMES = 2  # label maps the head sees, the newest last
 ROW_FROM = 0.25  # the crop: rows from this fraction of the image height to the bottom
 COL_FROM, COL_TO = 0.125, 0.875  # columns between these fractions of the width (the corridor's band)
-DEPTH_SCALE_DM = 100.0  # depth [dm] / this: 10 m = 1
 SPEED_SCALE_MPS = 10.0
 
 
@@ -144,32 +143,63 @@ class BrakeInputs:
 
 
 class BrakeNet(nn.Module):
-    """One-hot labels, confidence and depth -> a strided CNN -> with the speed -> one logit."""
+    """Per pixel of the crop: the one-hot labels, confidence, and the point the sensed depth puts
+    there in the vehicle's frame (forward and lateral distance, height above the ground plane; from
+    the camera's intrinsics and mounting), with the speed; two 1x1 layers and a 3x3 layer score every
+    location, and a soft maximum over locations gives the logit: "a hazard somewhere in the corridor
+    this speed needs". The geometry is what the pilot's corridor and rise tests compute; here the
+    network learns the test.
 
-    def __init__(self, height: int, width: int, channels: int = 24) -> None:
+    Args:
+        height, width: crop size [px] (:func:`crop_box`).
+        camera: ``(frame_height px, frame_width px, fovy deg, pitch deg, lens height m)`` of the
+            camera the crops come from.
+        channels: width of the per-location layers.
+    """
+
+    def __init__(self, height: int, width: int, camera: tuple = (128, 128, 60.0, 12.0, 1.6),
+                 channels: int = 24) -> None:  # fmt: skip
         super().__init__()
         self.height, self.width, self.channels = height, width, channels
-        self.conv = nn.Sequential(
-            nn.Conv2d(FRAMES * NUM_CLASSES + 2, channels, kernel_size=4, stride=4),
-            nn.ReLU(),
-            nn.Conv2d(channels, 2 * channels, kernel_size=3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(2 * channels, 2 * channels, kernel_size=3, padding=1),
-            nn.ReLU(),
-            nn.MaxPool2d(2),
-            nn.Flatten(),
-        )
-        with torch.no_grad():
-            n = self.conv(torch.zeros(1, FRAMES * NUM_CLASSES + 2, height, width)).shape[1]
-        self.fc = nn.Sequential(nn.Linear(n + 1, 64), nn.ReLU(), nn.Dropout(0.3), nn.Linear(64, 1))
+        self.camera = tuple(float(c) for c in camera)
+        frame_h, frame_w, fovy, pitch, lens_m = self.camera
+        rows, cols = crop_box(int(frame_h), int(frame_w))
+        f = frame_h / 2.0 / math.tan(math.radians(fovy) / 2.0)
+        v = (torch.arange(rows.start, rows.stop, dtype=torch.float32) + 0.5 - frame_h / 2.0) / f
+        u = (torch.arange(cols.start, cols.stop, dtype=torch.float32) + 0.5 - frame_w / 2.0) / f
+        if (len(v), len(u)) != (height, width):
+            raise InputError(
+                f"brake head: a {height}x{width} px crop does not come from a {frame_w:g}x{frame_h:g} px camera"
+            )
+        th = math.radians(pitch)
+        vv, uu = torch.meshgrid(v, u, indexing="ij")
+        # per metre of planar depth: forward, lateral and downward distance of the pixel's point
+        ray = torch.stack([math.cos(th) - vv * math.sin(th), uu, math.sin(th) + vv * math.cos(th)])
+        self.register_buffer("ray", ray[None])
+        self.lens_m = lens_m
+        n_in = FRAMES * NUM_CLASSES + 1 + 5  # labels, confidence, forward, lateral, height, valid, speed
+        self.pixel = nn.Sequential(
+            nn.Conv2d(n_in, channels, kernel_size=1), nn.ReLU(),
+            nn.Conv2d(channels, channels, kernel_size=1), nn.ReLU(),
+            nn.Conv2d(channels, channels, kernel_size=3, padding=1), nn.ReLU(),
+        )  # fmt: skip
+        self.score = nn.Conv2d(channels, 1, kernel_size=1)
 
     def forward(self, labels, confidence, depth, speed) -> torch.Tensor:
         """Logits (B,) of (B, FRAMES, h, w) ids, (B, 1, h, w) confidence and depth (uint8), (B, 1) speed."""
+        labels, confidence, depth = labels[..., ::2, ::2], confidence[..., ::2, ::2], depth[..., ::2, ::2]
+        ray = self.ray[..., ::2, ::2]
         ids = torch.arange(NUM_CLASSES, dtype=labels.dtype, device=labels.device).view(1, 1, -1, 1, 1)
         onehot = (labels.unsqueeze(2) == ids).flatten(1, 2).float()  # B, F * C, h, w
-        x = torch.cat([onehot, confidence.float() / 255.0, depth.float() / DEPTH_SCALE_DM], dim=1)
-        z = self.conv(x)
-        return self.fc(torch.cat([z, speed.float() / SPEED_SCALE_MPS], dim=1)).squeeze(-1)
+        d = depth.float() / 10.0  # [m]
+        valid = (depth > 0).float()
+        point = d * ray  # B, 3, h, w: forward, lateral, down [m]
+        height = (self.lens_m - point[:, 2:3]) * valid
+        v = (speed.float() / SPEED_SCALE_MPS)[:, :, None, None].expand(-1, 1, *d.shape[2:])
+        x = torch.cat([onehot, confidence.float() / 255.0, point[:, 0:1] / 10.0, point[:, 1:2] / 2.0, height,
+                       valid, v], dim=1)  # fmt: skip
+        logits = self.score(self.pixel(x)).flatten(1)
+        return torch.logsumexp(logits, dim=1) - math.log(logits.shape[1])
 
     def probability(self, inputs: dict[str, np.ndarray]) -> float:
         """The hazard probability of one step's :class:`BrakeInputs`."""
@@ -180,12 +210,8 @@ class BrakeNet(nn.Module):
 
 def save_net(net: BrakeNet, path: str | Path) -> Path:
     """The network's weights and shape, atomically."""
-    blob = {
-        "height": net.height,
-        "width": net.width,
-        "channels": net.channels,
-        "state_dict": net.state_dict(),
-    }
+    blob = {"height": net.height, "width": net.width, "camera": list(net.camera), "channels": net.channels,
+            "state_dict": net.state_dict()}  # fmt: skip
     return atomic_write(path, lambda p: torch.save(blob, p))
 
 
@@ -193,7 +219,7 @@ def load_net(path: str | Path) -> BrakeNet:
     """A network written by :func:`save_net`; InputError naming the file otherwise."""
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        net = BrakeNet(int(blob["height"]), int(blob["width"]), int(blob["channels"]))
+        net = BrakeNet(int(blob["height"]), int(blob["width"]), tuple(blob["camera"]), int(blob["channels"]))
         net.load_state_dict(blob["state_dict"])
     except Exception as exc:  # a missing, corrupt or foreign file: the user's, not our bug
         raise InputError(f"{path}: not a brake head ({type(exc).__name__}: {exc})") from None
@@ -218,14 +244,16 @@ class BrakeHead:
         self.braking, self.probability = False, 0.0
         self._above = self._below = 0
 
-    def check_frame(self, frame_hw: tuple[int, int], where: Any) -> None:
-        """Raises InputError when a camera of ``frame_hw`` gives crops of another size than the net's."""
-        rows, cols = crop_box(*frame_hw)
-        got = (len(range(*rows.indices(frame_hw[0]))), len(range(*cols.indices(frame_hw[1]))))
-        if got != (self.net.height, self.net.width):
+    def check_frame(self, camera: Any, where: Any) -> None:
+        """Raises InputError when ``camera`` (a :class:`~offroad_sim.geometry.CameraSpec`) is not the
+        camera the head was trained with (size, field of view, pitch, lens height)."""
+        got = (camera.height, camera.width, camera.fovy_deg, camera.pitch_deg, camera.height_m)
+        if not np.allclose(got, self.net.camera):
+            want = self.net.camera
             raise InputError(
-                f"{where}: brake_head: trained on {self.net.height}x{self.net.width} px crops, but a "
-                f"{frame_hw[1]}x{frame_hw[0]} px camera gives {got[0]}x{got[1]} (drive at the camera size it was trained at)"
+                f"{where}: brake_head: trained on a {want[1]:g}x{want[0]:g} px camera (fovy {want[2]:g} deg, "
+                f"pitch {want[3]:g} deg, lens {want[4]:g} m), but this env's is {got[1]}x{got[0]} px (fovy "
+                f"{got[2]:g} deg, pitch {got[3]:g} deg, lens {got[4]:g} m); drive it with the camera it was trained with"
             )
 
     def step(self, inputs: dict[str, np.ndarray]) -> bool:
@@ -440,7 +468,7 @@ def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
 
 
 def fit(
-    frames: BrakeFrames, *, lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
+    frames: BrakeFrames, *, camera: tuple = (128, 128, 60.0, 12.0, 1.6), lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
     weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None,
     progress: bool = True,
 ) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
@@ -460,7 +488,7 @@ def fit(
     is_val = np.isin(frames.episode, val_eps)
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
     h, w = frames.inputs["labels"].shape[2:]
-    net = net or BrakeNet(int(h), int(w))
+    net = net or BrakeNet(int(h), int(w), camera)
     labels = torch.as_tensor(target.astype(np.float32))
     pos = float(target[train_idx].mean())
     pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
@@ -566,8 +594,14 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     from offroad_sim.learn.mix import ScenarioMix
     from offroad_sim.learn.train import demo_entries
     from offroad_sim.sensors.rig import MEASURED, load_rig
+    from offroad_sim.sim.simulation import camera_spec_for
+    from offroad_sim.world import load_scenario
 
     mix = ScenarioMix.parse(cfg.mix)
+    spec = camera_spec_for(
+        load_scenario(mix.scenarios[0] if mix.scenarios else "trail_easy"), cfg.camera_px, cfg.camera_px
+    )
+    camera = (spec.height, spec.width, spec.fovy_deg, spec.pitch_deg, spec.height_m)
     latency = load_rig(cfg.rig).latency_ms
     lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
     out = Path(cfg.out)
@@ -591,7 +625,9 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
                           {"round": k, "frames": sum(len(f) for f in parts), "history": None})  # fmt: skip
             continue
         data = BrakeFrames.concat(parts)
-        net, history = fit(data, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress)
+        net, history = fit(
+            data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress
+        )
         rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
                        "history": history})  # fmt: skip
         write_json(fit_path, rounds[-1])

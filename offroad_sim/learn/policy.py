@@ -312,7 +312,7 @@ class PolicyDriver:
         self.head_inputs = None
         if self.policy.brake_head is not None:
             self.head_inputs = BrakeInputs(frame_hw)
-            self.policy.brake_head.check_frame(frame_hw, self.policy.name)
+            self.policy.brake_head.check_frame(env.unwrapped.camera, self.policy.name)
             self.policy.brake_head.reset()
         if self.use_shield:
             if self.shield is None:

@@ -205,3 +205,14 @@ def test_train_brake_end_to_end_records_stops_and_resumes(tmp_path, capsys):
     assert main(args) == 2 and "--resume" in capsys.readouterr().err
     assert main([*args, "--resume"]) == 0
     assert (out / "frames" / "round_1.npz").stat().st_mtime_ns == stamp  # not recorded again
+
+
+def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["train-brake", "--policy", str(tmp_path / "absent"), "--out", str(out)]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert main(["train-brake", "--perception", str(tmp_path / "nope.onnx"), "--out", str(out)]) == 2
+    assert "nope.onnx" in capsys.readouterr().err
+    assert main(["train-brake", "--on", "0.3", "--off", "0.5", "--out", str(out)]) == 2
+    assert "brake_head.off" in capsys.readouterr().err
+    assert not out.exists()

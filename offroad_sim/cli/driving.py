@@ -221,8 +221,13 @@ def _load_user_perception(perception: str, config: str | None) -> None:
 
 def _cmd_train_brake(args: argparse.Namespace) -> int:
     from offroad_sim.learn.brake_head import BrakeHeadConfig, BrakeTrainConfig, train_brake
+    from offroad_sim.learn.policy import read_policy_meta
+    from offroad_sim.perception.runtime.resolve import check_perception
+    from offroad_sim.resources import policy_dir
 
     seeds = _seed_range(args.seeds)
+    check_perception(args.perception, args.perception_config)  # before any worker starts
+    read_policy_meta(policy_dir(args.policy))
     out = Path(args.out)
     if (out / "frames").exists() and not args.resume:
         raise InputError(f"--out: {out} holds recorded frames already; add --resume or choose another folder")
@@ -230,7 +235,8 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
         on=args.on, off=args.off, confirm_steps=args.confirm_steps, release_steps=args.release_steps
     )
     cfg = BrakeTrainConfig(
-        out=out, policy=args.policy, perception=args.perception, rig=args.rig, mix=args.mix,
+        out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,
+        rig=args.rig, mix=args.mix,
         seeds=(seeds.start, seeds.stop), episodes=args.episodes, rounds=args.rounds, epochs=args.epochs,
         workers=args.workers, camera_px=args.camera_px, seed=args.seed, head=head, command="offroad-sim " + " ".join(args.argv),
     )  # fmt: skip

@@ -386,7 +386,9 @@ def record_job(job: dict[str, Any]) -> dict[str, Any]:
     if job["head"] is not None:
         loaded = _WORKER[f"head/{job['head']}"]
         head = loaded.brake_head
-    driver = BrakeRecorder(_WORKER[f"policy/{job['policy']}"], job["perception"], head)
+    driver = BrakeRecorder(
+        _WORKER[f"policy/{job['policy']}"], job["perception"], head, job.get("perception_config")
+    )
     case = job.get("case")
     env = _WORKER[env_key]
     watch = StopWatch(job["stop_patience_s"], env.unwrapped.control_dt)
@@ -535,6 +537,7 @@ class BrakeTrainConfig:
     out: Path
     policy: str = "default"
     perception: str = "default"
+    perception_config: str | None = None
     rig: str = "zed2i"
     mix: str = "rock_on_trail=3,cases=3,trail_rough=1,shadow_trail=1,trail_easy=1"
     seeds: tuple[int, int] = (23000, 24000)
@@ -611,7 +614,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         path = out / "frames" / f"round_{k}.npz"
         if not path.exists():
             jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
-                     "camera_px": cfg.camera_px, "head": None if k == 0 else str(out),
+                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out),
                      "stop_patience_s": cfg.stop_patience_s}
                     for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
             frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
@@ -635,7 +638,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
                     "wall_s": time.time() - t0, "command": cfg.command}  # fmt: skip
         write_policy_with_head(cfg, net, training)
     return {"out": str(out), "rounds": rounds}

@@ -15,15 +15,14 @@ from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
 from offroad_sim.learn.brake_head import (
     FRAMES,
-    BrakeFrames,
     BrakeHead,
     BrakeHeadConfig,
     BrakeInputs,
     BrakeNet,
     crop_box,
-    fit,
     save_net,
 )
+from offroad_sim.learn.brake_training import BrakeFrames, fit
 from offroad_sim.learn.policy import META_FILE, PolicyDriver, PolicyError, load_policy
 from offroad_sim.perception.runtime.segmenter import Segmentation
 from offroad_sim.rollout import run_driver

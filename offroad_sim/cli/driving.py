@@ -220,7 +220,8 @@ def _load_user_perception(perception: str, config: str | None) -> None:
 
 
 def _cmd_train_brake(args: argparse.Namespace) -> int:
-    from offroad_sim.learn.brake_head import BrakeHeadConfig, BrakeTrainConfig, train_brake
+    from offroad_sim.learn.brake_head import BrakeHeadConfig
+    from offroad_sim.learn.brake_training import BrakeTrainConfig, train_brake
     from offroad_sim.learn.policy import read_policy_meta
     from offroad_sim.perception.runtime.resolve import check_perception
     from offroad_sim.resources import policy_dir

@@ -1,0 +1,393 @@
+"""Training the learned brake head (:mod:`offroad_sim.learn.brake_head`): recording its inputs and
+labels while a base policy drives a scenario mix, fitting it, and ``offroad-sim train-brake``.
+
+Round 0 records with a teacher that brakes on the ground truth (so the data hold the stops a working
+head makes), later rounds with the head of the previous round braking (DAgger: the states the head's
+own errors lead to). The label of a frame is whether the ground-truth corridor holds a hazard at the
+step a command computed from it acts (:func:`brake_labels`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from offroad_sim.errors import InputError
+from offroad_sim.io import atomic_write, write_json
+from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs, BrakeNet, save_net
+
+INPUT_KEYS = ("labels", "confidence", "depth", "speed")
+
+
+@dataclass
+class BrakeFrames:
+    """Recorded head inputs with their labels.
+
+    Attributes:
+        inputs: ``{key: (N, ...)}`` of :class:`BrakeInputs`.
+        hazard: (N,) bool, the scorer's ``hazard_ahead`` at the state observed.
+        distance_m: (N,) float32, ground-truth distance to the nearest hazard in the corridor [m] (inf).
+        episode: (N,) int32 episode index.
+    """
+
+    inputs: dict[str, np.ndarray]
+    hazard: np.ndarray
+    distance_m: np.ndarray
+    episode: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.hazard)
+
+    @classmethod
+    def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
+        parts = [p for p in parts if len(p)]
+        offset, episodes = 0, []
+        for p in parts:
+            episodes.append(p.episode + offset)
+            offset += int(p.episode.max()) + 1
+        return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in INPUT_KEYS},
+                   np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
+                   np.concatenate(episodes).astype(np.int32))  # fmt: skip
+
+    def save(self, path: str | Path) -> Path:
+        arrays = {f"in_{k}": v for k, v in self.inputs.items()}
+        return atomic_write(path, lambda p: np.savez_compressed(
+            p.open("wb"), hazard=self.hazard, distance_m=self.distance_m, episode=self.episode, **arrays))  # fmt: skip
+
+    @classmethod
+    def load(cls, path: str | Path) -> BrakeFrames:
+        with np.load(path) as z:
+            return cls({k: z[f"in_{k}"] for k in INPUT_KEYS}, z["hazard"], z["distance_m"], z["episode"])
+
+
+class BrakeRecorder:
+    """Drives a base policy with a brake, and records the head's inputs and the label every step.
+
+    The brake is the ground truth's (``head=None``: the teacher, braking while ``hazard_ahead``) or a
+    :class:`BrakeHead`'s. Its ``act`` follows the :class:`~offroad_sim.rollout.driver.Driver` protocol.
+    """
+
+    def __init__(self, policy, perception: str, head: BrakeHead | None = None, perception_config: str | None = None,
+                 brake: float = -1.0) -> None:  # fmt: skip
+        from offroad_sim.envs.segmentation_obs import resolve_segmenter
+
+        self.policy, self.head, self.brake = policy, head, brake
+        self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
+        self.segmenter = resolve_segmenter(perception, perception_config)
+        self.frames: list[dict[str, np.ndarray]] = []
+        self.hazard: list[bool] = []
+        self.distance: list[float] = []
+
+    def reset(self, env) -> None:
+        from offroad_sim.envs.segmentation_obs import PolicyObservation, check_dict_space
+
+        hw = check_dict_space(env.observation_space, "train-brake")
+        self.builder = PolicyObservation(self.policy.spec, hw)
+        self.inputs = BrakeInputs(hw)
+        if self.head is not None:
+            self.head.reset()
+        self.frames, self.hazard, self.distance = [], [], []
+
+    def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        from offroad_sim.envs.segmentation_obs import segment
+
+        seg = segment(self.segmenter, obs)
+        action = self.policy.act(self.builder.observe(seg, obs))
+        x = self.inputs.observe(seg, obs)
+        self.frames.append(x)
+        self.hazard.append(bool(info["hazard_ahead"]))
+        self.distance.append(float(info["hazard_distance_m"]))
+        brake = self.head.step(x) if self.head is not None else bool(info["hazard_ahead"])
+        if brake:
+            action[1] = min(float(action[1]), self.brake)
+        return action
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def record_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
+    (folder or ``default``), ``perception``, ``rig``, ``camera_px``, ``head`` (a policy folder whose
+    head brakes, or None for the teacher), ``stop_patience_s``."""
+    import gymnasium as gym
+
+    from offroad_sim.envs import ENV_ID
+    from offroad_sim.learn.mix import StopWatch, case_options
+    from offroad_sim.learn.policy import load_policy
+    from offroad_sim.rollout import run_driver
+
+    px, rig = job["camera_px"], job["rig"]
+    env_key = f"env/{job['scenario']}/{px}/{rig}"
+    if env_key not in _WORKER:
+        _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
+                                    camera_height=px, rig=rig)  # fmt: skip
+    for key in ("policy", "head"):
+        if job[key] is not None and f"{key}/{job[key]}" not in _WORKER:
+            _WORKER[f"{key}/{job[key]}"] = load_policy(job[key])
+    head = None
+    if job["head"] is not None:
+        loaded = _WORKER[f"head/{job['head']}"]
+        head = loaded.brake_head
+    driver = BrakeRecorder(
+        _WORKER[f"policy/{job['policy']}"], job["perception"], head, job.get("perception_config")
+    )
+    case = job.get("case")
+    env = _WORKER[env_key]
+    watch = StopWatch(job["stop_patience_s"], env.unwrapped.control_dt)
+    watch.reset(case["speed_mps"] if case else 0.0)
+    rec = run_driver(env, driver, seed=job["seed"], options=case_options(case, job["seed"]) if case else None,
+                     until=lambda v: watch.update(v.info["speed_mps"]))  # fmt: skip
+    inputs = {k: np.stack([f[k] for f in driver.frames]) for k in INPUT_KEYS}
+    return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
+            "score": rec.score}  # fmt: skip
+
+
+def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[BrakeFrames, list[dict]]:
+    """Runs :func:`record_job` jobs in the worker pool; the frames in job order and each episode's score.
+
+    Raises:
+        RuntimeError: a job failed (its error is in the message).
+    """
+    from offroad_sim.rollout import run_jobs
+
+    results: dict[int, dict] = {}
+    for i, res in run_jobs(record_job, jobs, workers=workers, desc=desc):
+        if "error" in res:
+            raise RuntimeError(f"brake frames {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
+        results[i] = res
+    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32))
+             for i, (_, r) in enumerate(sorted(results.items()))]  # fmt: skip
+    return BrakeFrames.concat(parts), [r["score"] for _, r in sorted(results.items())]
+
+
+def _batch(frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:
+    return {k: torch.as_tensor(frames.inputs[k][idx]) for k in INPUT_KEYS}
+
+
+def predict(
+    net: BrakeNet, frames: BrakeFrames, idx: np.ndarray | None = None, batch: int = 512
+) -> np.ndarray:
+    """Hazard probabilities of ``frames`` (or of the rows ``idx``)."""
+    idx = np.arange(len(frames)) if idx is None else idx
+    out = np.empty(len(idx), np.float32)
+    net.eval()
+    with torch.no_grad():
+        for s in range(0, len(idx), batch):
+            b = _batch(frames, idx[s : s + batch])
+            out[s : s + batch] = torch.sigmoid(
+                net(b["labels"], b["confidence"], b["depth"], b["speed"])
+            ).numpy()
+    return out
+
+
+def rates(prob: np.ndarray, hazard: np.ndarray, threshold: float) -> dict[str, float]:
+    """Recall (share of hazard frames at or above ``threshold``) and false-positive rate (share of clear
+    frames at or above it)."""
+    pos, neg = hazard.astype(bool), ~hazard.astype(bool)
+    hit = prob >= threshold
+    return {"threshold": threshold, "recall": float(hit[pos].mean()) if pos.any() else float("nan"),
+            "false_positive_rate": float(hit[neg].mean()) if neg.any() else float("nan")}  # fmt: skip
+
+
+def lead_steps(latency_ms: float, control_dt_s: float) -> int:
+    """Control steps from a frame to the step whose end its command acts at, less one: a command
+    computed at step t acts ``latency_ms`` later, and the scorer judges its onset at the end of step
+    ``t + lead + 1`` from the corridor at ``t + lead`` and ``t + lead + 1``."""
+    return int(math.floor(latency_ms / 1000.0 / control_dt_s + 1e-9))
+
+
+def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
+    """The head's target per frame: whether a brake commanded now would be judged justified, i.e. the
+    corridor holds a hazard at step ``t + lead`` or ``t + lead + 1`` of the same episode (an
+    episode's last value stands for the steps past its end). A hazard that lasts one step before the
+    command acts is no reason to brake."""
+    out = np.zeros(len(frames), bool)
+    for ep in np.unique(frames.episode):
+        idx = np.flatnonzero(frames.episode == ep)
+        h = frames.hazard[idx]
+        n = len(h)
+        at = np.minimum(np.arange(n) + lead, n - 1)
+        out[idx] = h[at] | h[np.minimum(at + 1, n - 1)]
+    return out
+
+
+def fit(
+    frames: BrakeFrames, *, camera: tuple = (128, 128, 60.0, 12.0, 1.6), lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
+    weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None,
+    progress: bool = True,
+) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
+    """Trains a :class:`BrakeNet` on ``frames`` against :func:`brake_labels` (binary cross-entropy,
+    positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
+    band being symmetric); episodes split into train and validation, and the epoch with the lowest
+    validation loss is kept (the nets overfit the few hundred episodes of a run within a few epochs).
+    Returns the net and per-epoch ``{"epoch", "train_loss", "val_loss", "val": [rates at 0.5, 0.7,
+    0.9, 0.95]}``, with ``"kept": True`` on the epoch returned."""
+    from tqdm import tqdm
+
+    target = brake_labels(frames, lead)
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    episodes = np.unique(frames.episode)
+    val_eps = rng.choice(episodes, size=max(1, int(len(episodes) * val_fraction)), replace=False)
+    is_val = np.isin(frames.episode, val_eps)
+    train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    h, w = frames.inputs["labels"].shape[2:]
+    net = net or BrakeNet(int(h), int(w), camera)
+    labels = torch.as_tensor(target.astype(np.float32))
+    pos = float(target[train_idx].mean())
+    pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
+    opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    history: list[dict[str, Any]] = []
+    best: tuple[float, dict[str, torch.Tensor]] | None = None
+    for epoch in tqdm(range(epochs), desc="brake head", unit="epoch", disable=not progress):
+        net.train()
+        order = rng.permutation(train_idx)
+        total = 0.0
+        for s in range(0, len(order), batch_size):
+            idx = order[s : s + batch_size]
+            b = _batch(frames, idx)
+            if rng.random() < 0.5:
+                b = {k: v.flip(-1) if v.ndim == 4 else v for k, v in b.items()}
+            logit = net(b["labels"], b["confidence"], b["depth"], b["speed"])
+            loss = F.binary_cross_entropy_with_logits(logit, labels[idx], pos_weight=pos_weight)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        prob = predict(net, frames, val_idx)
+        y = target[val_idx]
+        val_loss = float(F.binary_cross_entropy(torch.as_tensor(prob).clamp(1e-6, 1 - 1e-6),
+                                                torch.as_tensor(y.astype(np.float32))))  # fmt: skip
+        history.append({"epoch": epoch + 1, "train_loss": total / max(len(train_idx), 1), "val_loss": val_loss,
+                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9, 0.95)]})  # fmt: skip
+        if best is None or val_loss < best[0]:
+            best = (val_loss, {k: v.detach().clone() for k, v in net.state_dict().items()})
+            kept = epoch
+    net.load_state_dict(best[1])
+    history[kept]["kept"] = True
+    net.eval()
+    return net, history
+
+
+# --- the training run (``offroad-sim train-brake``) ---------------------------------------------
+
+
+@dataclass(frozen=True)
+class BrakeTrainConfig:
+    """A ``train-brake`` run: see :func:`train_brake`. ``seeds`` is a half-open world-seed range."""
+
+    out: Path
+    policy: str = "default"
+    perception: str = "default"
+    perception_config: str | None = None
+    rig: str = "zed2i"
+    mix: str = "rock_on_trail=3,cases=3,trail_rough=1,shadow_trail=1,trail_easy=1"
+    seeds: tuple[int, int] = (23000, 24000)
+    episodes: int = 120
+    rounds: int = 2
+    epochs: int = 8
+    workers: int = 2
+    camera_px: int = 128
+    seed: int = 0
+    head: BrakeHeadConfig = BrakeHeadConfig()
+    stop_patience_s: float = 4.0
+    command: str = ""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name, lo in (("episodes", 1), ("rounds", 1), ("epochs", 1), ("workers", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise InputError(f"--{name}: expected a whole number >= {lo}, got {v!r}")
+        a, b = self.seeds
+        if not 0 <= a < b:
+            raise InputError(f"--seeds: expected A:B with 0 <= A < B, got {a}:{b}")
+
+
+def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[str, Any]) -> Path:
+    """``cfg.out`` as a policy folder: the base policy's model and ``policy.json`` with ``brake_head``
+    (and ``brake_training``: what made it); the head's weights beside them. Each file atomically."""
+    import shutil
+
+    from offroad_sim.learn.policy import META_FILE, MODEL_FILE, read_policy_meta
+    from offroad_sim.resources import policy_dir
+
+    base = policy_dir(cfg.policy)
+    meta = read_policy_meta(base)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / MODEL_FILE).exists():
+        atomic_write(out / MODEL_FILE, lambda p: shutil.copyfile(base / MODEL_FILE, p))
+    save_net(net, out / cfg.head.file)
+    meta = {**meta, "stage": "brake_head", "base_policy": cfg.policy, "brake_head": cfg.head.to_dict(),
+            "brake_training": training}  # fmt: skip
+    write_json(out / META_FILE, meta)
+    return out
+
+
+def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
+    """Records ``cfg.rounds`` rounds of ``cfg.episodes`` episodes of the base policy on the mix (round 0
+    braking on the ground truth, each later round on the previous round's head), fits a head on all
+    rounds so far after each, and writes ``cfg.out`` as a policy folder. A round whose frames are
+    already in ``OUT/frames`` is not recorded again (``--resume``)."""
+    import json
+    import time
+
+    from tqdm import tqdm
+
+    from offroad_sim.envs.trail_nav import DEFAULT_CONTROL_HZ
+    from offroad_sim.learn.mix import ScenarioMix
+    from offroad_sim.learn.train import demo_entries
+    from offroad_sim.sensors.rig import MEASURED, load_rig
+    from offroad_sim.sim.simulation import camera_spec_for
+    from offroad_sim.world import load_scenario
+
+    mix = ScenarioMix.parse(cfg.mix)
+    spec = camera_spec_for(
+        load_scenario(mix.scenarios[0] if mix.scenarios else "trail_easy"), cfg.camera_px, cfg.camera_px
+    )
+    camera = (spec.height, spec.width, spec.fovy_deg, spec.pitch_deg, spec.height_m)
+    latency = load_rig(cfg.rig).latency_ms
+    lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
+    out = Path(cfg.out)
+    t0 = time.time()
+    parts, rounds = [], []
+    for k in range(cfg.rounds):
+        path = out / "frames" / f"round_{k}.npz"
+        if not path.exists():
+            jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
+                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out),
+                     "stop_patience_s": cfg.stop_patience_s}
+                    for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
+            frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            frames.save(path)
+            write_json(path.with_suffix(".scores.json"), scores)
+        parts.append(BrakeFrames.load(path))
+        fit_path = path.with_suffix(".fit.json")
+        if (out / "frames" / f"round_{k + 1}.npz").exists():  # resumed: this round's head is not needed again
+            rounds.append(json.loads(fit_path.read_text()) if fit_path.exists() else
+                          {"round": k, "frames": sum(len(f) for f in parts), "history": None})  # fmt: skip
+            continue
+        data = BrakeFrames.concat(parts)
+        net, history = fit(
+            data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress
+        )
+        rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
+                       "history": history})  # fmt: skip
+        write_json(fit_path, rounds[-1])
+        last = next(h for h in history if h.get("kept"))["val"]
+        tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
+                   + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
+        training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
+                    "wall_s": time.time() - t0, "command": cfg.command}  # fmt: skip
+        write_policy_with_head(cfg, net, training)
+    return {"out": str(out), "rounds": rounds}

@@ -21,6 +21,13 @@ from torch.nn import functional as F
 from offroad_sim.errors import InputError
 from offroad_sim.io import atomic_write, write_json
 from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs, BrakeNet, save_net
+from offroad_sim.learn.imitation import (
+    drive_entry,
+    renumber_episodes,
+    run_in_order,
+    worker_env,
+    worker_policy,
+)
 
 INPUT_KEYS = ("labels", "confidence", "depth", "speed")
 
@@ -47,13 +54,9 @@ class BrakeFrames:
     @classmethod
     def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
         parts = [p for p in parts if len(p)]
-        offset, episodes = 0, []
-        for p in parts:
-            episodes.append(p.episode + offset)
-            offset += int(p.episode.max()) + 1
         return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in INPUT_KEYS},
                    np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
-                   np.concatenate(episodes).astype(np.int32))  # fmt: skip
+                   renumber_episodes([p.episode for p in parts]))  # fmt: skip
 
     def save(self, path: str | Path) -> Path:
         arrays = {f"in_{k}": v for k, v in self.inputs.items()}
@@ -109,41 +112,16 @@ class BrakeRecorder:
         return action
 
 
-_WORKER: dict[str, Any] = {}
-
-
 def record_job(job: dict[str, Any]) -> dict[str, Any]:
     """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
     (folder or ``default``), ``perception``, ``rig``, ``camera_px``, ``head`` (a policy folder whose
     head brakes, or None for the teacher), ``stop_patience_s``."""
-    import gymnasium as gym
-
-    from offroad_sim.envs import ENV_ID
-    from offroad_sim.learn.mix import StopWatch, case_options
-    from offroad_sim.learn.policy import load_policy
-    from offroad_sim.rollout import run_driver
-
-    px, rig = job["camera_px"], job["rig"]
-    env_key = f"env/{job['scenario']}/{px}/{rig}"
-    if env_key not in _WORKER:
-        _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
-                                    camera_height=px, rig=rig)  # fmt: skip
-    for key in ("policy", "head"):
-        if job[key] is not None and f"{key}/{job[key]}" not in _WORKER:
-            _WORKER[f"{key}/{job[key]}"] = load_policy(job[key])
-    head = None
-    if job["head"] is not None:
-        loaded = _WORKER[f"head/{job['head']}"]
-        head = loaded.brake_head
+    env = worker_env(job["scenario"], job["camera_px"], job["rig"])
+    head = worker_policy(job["head"]).brake_head if job["head"] is not None else None
     driver = BrakeRecorder(
-        _WORKER[f"policy/{job['policy']}"], job["perception"], head, job.get("perception_config")
+        worker_policy(job["policy"]), job["perception"], head, job.get("perception_config")
     )
-    case = job.get("case")
-    env = _WORKER[env_key]
-    watch = StopWatch(job["stop_patience_s"], env.unwrapped.control_dt)
-    watch.reset(case["speed_mps"] if case else 0.0)
-    rec = run_driver(env, driver, seed=job["seed"], options=case_options(case, job["seed"]) if case else None,
-                     until=lambda v: watch.update(v.info["speed_mps"]))  # fmt: skip
+    rec = drive_entry(env, driver, job)
     inputs = {k: np.stack([f[k] for f in driver.frames]) for k in INPUT_KEYS}
     return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
             "score": rec.score}  # fmt: skip
@@ -155,16 +133,10 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
     Raises:
         RuntimeError: a job failed (its error is in the message).
     """
-    from offroad_sim.rollout import run_jobs
-
-    results: dict[int, dict] = {}
-    for i, res in run_jobs(record_job, jobs, workers=workers, desc=desc):
-        if "error" in res:
-            raise RuntimeError(f"brake frames {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
-        results[i] = res
+    results = run_in_order(record_job, jobs, workers, desc, "brake frames")
     parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32))
-             for i, (_, r) in enumerate(sorted(results.items()))]  # fmt: skip
-    return BrakeFrames.concat(parts), [r["score"] for _, r in sorted(results.items())]
+             for r in results]  # fmt: skip
+    return BrakeFrames.concat(parts), [r["score"] for r in results]
 
 
 def _batch(frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:

@@ -83,15 +83,11 @@ class Demonstrations:
     @classmethod
     def concat(cls, parts: list[Demonstrations]) -> Demonstrations:
         parts = [p for p in parts if len(p)]
-        offset, episodes = 0, []
-        for p in parts:
-            episodes.append(p.episode + offset)
-            offset += int(p.episode.max()) + 1
         return cls(
             obs={k: np.concatenate([p.obs[k] for p in parts]) for k in parts[0].obs},
             actions=np.concatenate([p.actions for p in parts]),
             returns=np.concatenate([p.returns for p in parts]),
-            episode=np.concatenate(episodes).astype(np.int32),
+            episode=renumber_episodes([p.episode for p in parts]),
         )
 
     def save(self, path: str | Path) -> Path:
@@ -153,7 +149,60 @@ class ImitationDriver:
         return expert
 
 
-_WORKER: dict[str, Any] = {}
+_WORKER: dict[str, Any] = {}  # a pool worker's envs and policies, kept across its jobs
+
+
+def worker_env(scenario: str, camera_px: int, rig: str) -> gym.Env:
+    """This worker's ``dict`` env of ``scenario`` at ``camera_px`` under ``rig`` (made once)."""
+    key = f"env/{scenario}/{camera_px}/{rig}"
+    if key not in _WORKER:
+        _WORKER[key] = gym.make(ENV_ID, scenario=scenario, obs_type="dict", camera_width=camera_px,
+                                camera_height=camera_px, rig=rig)  # fmt: skip
+    return _WORKER[key]
+
+
+def worker_policy(folder: str) -> LoadedPolicy:
+    """This worker's loaded policy ``folder`` (loaded once)."""
+    key = f"policy/{folder}"
+    if key not in _WORKER:
+        _WORKER[key] = load_policy(folder)
+    return _WORKER[key]
+
+
+def drive_entry(env: gym.Env, driver, job: dict[str, Any], on_step=None):
+    """One training episode of ``job`` (``seed``, optional ``case`` and ``stop_patience_s``): its case
+    world starting at the case's speed, if any, ended once the vehicle has stood still for the
+    patience (:class:`~offroad_sim.learn.mix.StopWatch`). Returns the runner's record."""
+    from offroad_sim.learn.mix import STOP_PATIENCE_S, StopWatch, case_options
+
+    case = job.get("case")
+    watch = StopWatch(job.get("stop_patience_s", STOP_PATIENCE_S), env.unwrapped.control_dt)
+    watch.reset(case["speed_mps"] if case else 0.0)
+    return run_driver(env, driver, seed=job["seed"], options=case_options(case, job["seed"]) if case else None,
+                      until=lambda v: watch.update(v.info["speed_mps"]), on_step=on_step)  # fmt: skip
+
+
+def run_in_order(fn, jobs: list[dict[str, Any]], workers: int, desc: str, what: str) -> list[dict[str, Any]]:
+    """``fn`` on every job in the worker pool; the results in job order.
+
+    Raises:
+        RuntimeError: a job failed (``what``, its scenario, seed and error are in the message).
+    """
+    results: dict[int, dict] = {}
+    for i, res in run_jobs(fn, jobs, workers=workers, desc=desc):
+        if "error" in res:
+            raise RuntimeError(f"{what} {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
+        results[i] = res
+    return [results[i] for i in range(len(jobs))]
+
+
+def renumber_episodes(episodes: list[np.ndarray]) -> np.ndarray:
+    """Episode indices of several parts, each numbered from 0, as one array numbered on across them."""
+    offset, out = 0, []
+    for e in episodes:
+        out.append(e + offset)
+        offset += int(e.max()) + 1
+    return np.concatenate(out).astype(np.int32)
 
 
 def demo_job(job: dict[str, Any]) -> dict[str, Any]:
@@ -161,29 +210,15 @@ def demo_job(job: dict[str, Any]) -> dict[str, Any]:
     ``spec`` (dict), ``learner`` (policy folder or None), ``beta``, ``camera_px``; optional ``rig``
     (default ``ideal``) and ``case`` (a :func:`~offroad_sim.learn.mix.random_case` on base
     ``scenario``: the episode drives its case world, starting at its speed)."""
-    from offroad_sim.learn.mix import STOP_PATIENCE_S, StopWatch, case_options
-
-    px, rig = job["camera_px"], job.get("rig", "ideal")
-    env_key = f"env/{job['scenario']}/{px}/{rig}"
-    if env_key not in _WORKER:
-        _WORKER[env_key] = gym.make(ENV_ID, scenario=job["scenario"], obs_type="dict", camera_width=px,
-                                    camera_height=px, rig=rig)  # fmt: skip
-    learner = None
-    if job["learner"] is not None:
-        key = f"learner/{job['learner']}"
-        if key not in _WORKER:
-            _WORKER[key] = load_policy(job["learner"])
-        learner = _WORKER[key]
+    rig = job.get("rig", "ideal")
+    env = worker_env(job["scenario"], job["camera_px"], rig)
+    learner = worker_policy(job["learner"]) if job["learner"] is not None else None
     driver = ImitationDriver(ObservationSpec.from_dict(job["spec"]), job["perception"], learner, job["beta"],
                              seed=job["seed"], perception_config=job.get("perception_config"), rig=rig)  # fmt: skip
-    case = job.get("case")
-    options = case_options(case, job["seed"]) if case else None
-    env = _WORKER[env_key]
-    watch = StopWatch(job.get("stop_patience_s", STOP_PATIENCE_S), env.unwrapped.control_dt)
-    watch.reset(case["speed_mps"] if case else 0.0)
     rewards: list[float] = []
-    rec = run_driver(env, driver, seed=job["seed"], options=options, until=lambda v: watch.update(v.info["speed_mps"]),
-                     on_step=lambda v: rewards.append(float(sum(v.info["reward_info"].values()))))  # fmt: skip
+    rec = drive_entry(
+        env, driver, job, on_step=lambda v: rewards.append(float(sum(v.info["reward_info"].values())))
+    )
     obs = {k: np.stack([o[k] for o in driver.obs]) for k in driver.obs[0]}
     return {"obs": obs, "actions": np.stack(driver.actions), "returns": discounted(np.array(rewards)),
             "score": rec.score}  # fmt: skip
@@ -195,16 +230,10 @@ def collect(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[Demons
     Raises:
         RuntimeError: a job failed (its error is in the message).
     """
-    results: dict[int, dict] = {}
-    for i, res in run_jobs(demo_job, jobs, workers=workers, desc=desc):
-        if "error" in res:
-            raise RuntimeError(f"demonstration {jobs[i]['scenario']} seed {jobs[i]['seed']}: {res['error']}")
-        results[i] = res
-    parts = [
-        Demonstrations(r["obs"], r["actions"], r["returns"], np.zeros(len(r["actions"]), np.int32))
-        for _, r in sorted(results.items())
-    ]
-    return Demonstrations.concat(parts), [r["score"] for _, r in sorted(results.items())]
+    results = run_in_order(demo_job, jobs, workers, desc, "demonstration")
+    parts = [Demonstrations(r["obs"], r["actions"], r["returns"], np.zeros(len(r["actions"]), np.int32))
+             for r in results]  # fmt: skip
+    return Demonstrations.concat(parts), [r["score"] for r in results]
 
 
 def _tensors(obs: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, torch.Tensor]:

@@ -69,6 +69,8 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"on": 0.4, "off": 0.6}, "brake_head.off"),
         ({"confirm_steps": 0}, "brake_head.confirm_steps"),
         ({"brake": 0.5}, "brake_head.brake"),
+        ({"on": 0.6, "caution": 0.7}, "brake_head.caution"),
+        ({"caution": True}, "brake_head.caution"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -92,6 +94,26 @@ def test_the_head_brakes_after_confirm_steps_and_releases_after_release_steps():
     assert [at(0.5), at(0.2), at(0.2), at(0.5), at(0.2), at(0.2), at(0.2)] == [True] * 6 + [False]
     head.reset()
     assert not head.braking and at(0.9) is False
+
+
+def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():
+    net = fixed_net(32, 0.5)
+    head = BrakeHead(net, BrakeHeadConfig(on=0.8, off=0.5, confirm_steps=2, release_steps=1, caution=0.4))
+
+    def at(p: float, command: float = 0.7) -> tuple[bool, bool, float]:
+        set_probability(net, p)
+        braking = head.step(inputs_of())
+        return braking, head.coasting, head.command(command)
+
+    assert at(0.2) == (False, False, 0.7)
+    assert at(0.5) == (False, True, 0.0)  # unsure: coast
+    assert at(0.5, -0.3) == (False, True, -0.3)  # a brake of the policy's own stands
+    assert at(0.9) == (False, True, 0.0)  # first step above `on`: not yet confirmed
+    assert at(0.9) == (True, False, -1.0)
+    plain = BrakeHead(net, BrakeHeadConfig(on=0.8, off=0.5))
+    set_probability(net, 0.7)
+    plain.step(inputs_of())
+    assert not plain.coasting and plain.command(0.7) == 0.7  # no caution: nothing changes
 
 
 def test_the_net_sees_the_point_the_depth_puts_in_each_pixel():
@@ -142,6 +164,11 @@ def test_a_head_that_sees_a_hazard_stops_the_policy_and_one_that_does_not_change
     np.testing.assert_array_equal(runs["plain"].trajectory, runs["never"].trajectory)
     assert runs["plain"].score["distance_m"] > 5.0
     assert runs["always"].score["distance_m"] < 0.5  # full braking from the first step
+    unsure = with_head(constant_policy(tmp_path / "unsure", spec, steer=0.0, throttle=0.6), 0.6, camera_px=64,
+                       on=0.9, off=0.5, caution=0.5)  # fmt: skip
+    coast = run_driver(env, PolicyDriver(unsure, "oracle"), seed=3, max_steps=40)
+    assert coast.score["distance_m"] < runs["plain"].score["distance_m"] - 1.0  # it never speeds up
+    assert coast.score["phantom_brakes"] + coast.score["justified_brakes"] == 0  # a coast is no onset
     env.close()
     loaded = load_policy(always)
     assert loaded.brake_head is not None and loaded.brake_head.config.on == 0.5

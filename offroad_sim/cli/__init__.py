@@ -501,6 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--release-steps", type=_positive_int, default=3, help="steps below --off before releasing"
     )
+    p.add_argument(
+        "--caution",
+        type=float,
+        default=None,
+        help="coast (throttle at most 0) at a probability of at least this",
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

@@ -233,7 +233,11 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
     if (out / "frames").exists() and not args.resume:
         raise InputError(f"--out: {out} holds recorded frames already; add --resume or choose another folder")
     head = BrakeHeadConfig(
-        on=args.on, off=args.off, confirm_steps=args.confirm_steps, release_steps=args.release_steps
+        on=args.on,
+        off=args.off,
+        confirm_steps=args.confirm_steps,
+        release_steps=args.release_steps,
+        caution=args.caution,
     )
     cfg = BrakeTrainConfig(
         out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,

@@ -7,7 +7,10 @@ the corridor is clear). The brake head makes the stop a decision instead: a smal
 segmenter's label maps (the newest two frames), its confidence and the rig's sensed depth, cropped
 to the image band the corridor can appear in, plus the speed, and outputs the probability that the
 scorer's ``hazard_ahead`` is true now. Above ``on`` for ``confirm_steps`` control steps the command
-becomes ``brake`` (full braking); it is released after ``release_steps`` steps below ``off``.
+becomes ``brake`` (full braking); it is released after ``release_steps`` steps below ``off``. With
+``caution`` set, a step at or above it (and below braking) caps the command at 0: the vehicle coasts
+and slows where the head is unsure, which shortens the corridor it must see, and a coast is no
+braking onset (:mod:`offroad_sim.envs.scoring`).
 
 Ground truth is the label in training only (the scorer's own corridor, so a brake the head learns is
 the brake the scorer calls justified); it never reaches the head's input.
@@ -50,6 +53,8 @@ class BrakeHeadConfig:
         off: release after ``release_steps`` steps below this (hysteresis, ``off`` <= ``on``).
         confirm_steps, release_steps: control steps [-].
         brake: the ``throttle_brake`` command while braking (-1 = full braking).
+        caution: coast (command at most 0) on a step whose probability is at least this while not
+            braking; None: never (``caution`` <= ``on``).
         file: the network's weights beside ``policy.json``.
     """
 
@@ -58,6 +63,7 @@ class BrakeHeadConfig:
     confirm_steps: int = 1
     release_steps: int = 3
     brake: float = -1.0
+    caution: float | None = None
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -74,6 +80,13 @@ class BrakeHeadConfig:
         b = self.brake
         if isinstance(b, bool) or not isinstance(b, (int, float)) or not -1.0 <= b <= -0.2:
             raise InputError(f"brake_head.brake: expected a number in [-1, -0.2], got {b!r}")
+        c = self.caution
+        if c is not None and (
+            isinstance(c, bool) or not isinstance(c, (int, float)) or not 0.0 < c <= self.on
+        ):
+            raise InputError(
+                f"brake_head.caution: expected null or a probability in (0, on={self.on}], got {c!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -228,7 +241,8 @@ class BrakeHead:
 
     def __init__(self, net: BrakeNet, config: BrakeHeadConfig) -> None:
         self.net, self.config = net, config
-        self.braking, self.probability = False, 0.0
+        self.braking = self.coasting = False
+        self.probability = 0.0
         self._above = self._below = 0
 
     @classmethod
@@ -237,7 +251,8 @@ class BrakeHead:
         return cls(load_net(Path(folder) / config.file), config)
 
     def reset(self) -> None:
-        self.braking, self.probability = False, 0.0
+        self.braking = self.coasting = False
+        self.probability = 0.0
         self._above = self._below = 0
 
     def check_frame(self, camera: Any, where: Any) -> None:
@@ -264,4 +279,14 @@ class BrakeHead:
             self._above = self._above + 1 if p >= c.on else 0
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
+        self.coasting = not self.braking and c.caution is not None and p >= c.caution
         return self.braking
+
+    def command(self, throttle_brake: float) -> float:
+        """The policy's ``throttle_brake`` after the last :meth:`step`: ``brake`` while braking, at most 0
+        while coasting, unchanged otherwise."""
+        if self.braking:
+            return min(float(throttle_brake), self.config.brake)
+        if self.coasting:
+            return min(float(throttle_brake), 0.0)
+        return float(throttle_brake)

@@ -106,8 +106,10 @@ class BrakeRecorder:
         self.frames.append(x)
         self.hazard.append(bool(info["hazard_ahead"]))
         self.distance.append(float(info["hazard_distance_m"]))
-        brake = self.head.step(x) if self.head is not None else bool(info["hazard_ahead"])
-        if brake:
+        if self.head is not None:
+            self.head.step(x)
+            action[1] = self.head.command(action[1])
+        elif info["hazard_ahead"]:
             action[1] = min(float(action[1]), self.brake)
         return action
 

@@ -326,8 +326,8 @@ class PolicyDriver:
         action = self.policy.act(pobs)
         head = self.policy.brake_head
         head_braking = head is not None and head.step(self.head_inputs.observe(seg, obs))
-        if head_braking:
-            action[1] = min(float(action[1]), head.config.brake)
+        if head is not None:
+            action[1] = head.command(action[1])
         braking = False
         if self.shield is not None:
             was_active = self.shield.active

@@ -229,8 +229,22 @@ def test_train_brake_end_to_end_records_stops_and_resumes(tmp_path, capsys):
     assert load_policy(out).brake_head is not None
     stamp = (out / "frames" / "round_1.npz").stat().st_mtime_ns
     assert main(args) == 2 and "--resume" in capsys.readouterr().err
+    head_stamp = (out / "brake_head.pt").stat().st_mtime_ns
     assert main([*args, "--resume"]) == 0
     assert (out / "frames" / "round_1.npz").stat().st_mtime_ns == stamp  # not recorded again
+    assert (out / "brake_head.pt").stat().st_mtime_ns == head_stamp  # nor fit again
+    more = [*args, "--resume", "--rounds", "3"]
+    assert main(more) == 0
+    assert (out / "frames" / "round_2.npz").exists() and (
+        out / "brake_head.pt"
+    ).stat().st_mtime_ns != head_stamp
+    resumed = json.loads((out / META_FILE).read_text())["brake_training"]
+    assert len(resumed["rounds"]) == 3 and resumed["rounds"][2]["layout"] == 2
+    assert resumed["wall_s"] > meta["brake_training"]["wall_s"]  # the runs add up
+    assert (
+        resumed["earlier_commands"] == [meta["brake_training"]["command"]]
+        and "--rounds 3" in resumed["command"]
+    )
 
 
 def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):

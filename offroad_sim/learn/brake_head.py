@@ -42,6 +42,7 @@ FRAMES = 2  # label maps the head sees, the newest last
 ROW_FROM = 0.25  # the crop: rows from this fraction of the image height to the bottom
 COL_FROM, COL_TO = 0.125, 0.875  # columns between these fractions of the width (the corridor's band)
 SPEED_SCALE_MPS = 10.0
+LAYOUTS = (1, 2)  # BrakeNet layouts: 2 is the default, 1 the first head's (0.2.2)
 
 
 @dataclass(frozen=True)
@@ -154,22 +155,28 @@ class BrakeInputs:
 class BrakeNet(nn.Module):
     """Per pixel of the crop: the one-hot labels, confidence, and the point the sensed depth puts
     there in the vehicle's frame (forward and lateral distance, height above the ground plane; from
-    the camera's intrinsics and mounting), with the speed; two 1x1 layers and a 3x3 layer score every
-    location, and a soft maximum over locations gives the logit: "a hazard somewhere in the corridor
-    this speed needs". The geometry is what the pilot's corridor and rise tests compute; here the
-    network learns the test.
+    the camera's intrinsics and mounting), with the speed. Layout 2 (the default): a 2x2 stride-2
+    layer reads every pixel (a rock 9 m ahead is 3-6 px wide at 128 px), then a 1x1, a 3x3 and a
+    dilated 3x3 layer (a 14 px field: enough to tell a flat shadow from a rising rock by the heights
+    around it) score every location; layout 1 (0.2.2's first head) keeps every second pixel and has
+    a 1x1, a 1x1 and a 3x3 layer. A soft maximum over locations gives the logit: "a hazard somewhere
+    in the corridor this speed needs". The geometry is what the pilot's corridor and rise tests
+    compute; here the network learns the test.
 
     Args:
         height, width: crop size [px] (:func:`crop_box`).
         camera: ``(frame_height px, frame_width px, fovy deg, pitch deg, lens height m)`` of the
             camera the crops come from.
         channels: width of the per-location layers.
+        layout: 2 or 1 (above).
     """
 
     def __init__(self, height: int, width: int, camera: tuple = (128, 128, 60.0, 12.0, 1.6),
-                 channels: int = 24) -> None:  # fmt: skip
+                 channels: int = 24, layout: int = 2) -> None:  # fmt: skip
         super().__init__()
-        self.height, self.width, self.channels = height, width, channels
+        if layout not in LAYOUTS:
+            raise InputError(f"brake head: layout {layout!r} is not one of {LAYOUTS}")
+        self.height, self.width, self.channels, self.layout = height, width, channels, layout
         self.camera = tuple(float(c) for c in camera)
         frame_h, frame_w, fovy, pitch, lens_m = self.camera
         rows, cols = crop_box(int(frame_h), int(frame_w))
@@ -187,17 +194,28 @@ class BrakeNet(nn.Module):
         self.register_buffer("ray", ray[None])
         self.lens_m = lens_m
         n_in = FRAMES * NUM_CLASSES + 1 + 5  # labels, confidence, forward, lateral, height, valid, speed
-        self.pixel = nn.Sequential(
-            nn.Conv2d(n_in, channels, kernel_size=1), nn.ReLU(),
-            nn.Conv2d(channels, channels, kernel_size=1), nn.ReLU(),
-            nn.Conv2d(channels, channels, kernel_size=3, padding=1), nn.ReLU(),
-        )  # fmt: skip
-        self.score = nn.Conv2d(channels, 1, kernel_size=1)
+        c = channels
+        if layout == 2:
+            self.pixel = nn.Sequential(
+                nn.Conv2d(n_in, c, kernel_size=2, stride=2), nn.ReLU(),
+                nn.Conv2d(c, c, kernel_size=1), nn.ReLU(),
+                nn.Conv2d(c, c, kernel_size=3, padding=1), nn.ReLU(),
+                nn.Conv2d(c, c, kernel_size=3, padding=2, dilation=2), nn.ReLU(),
+            )  # fmt: skip
+        else:
+            self.pixel = nn.Sequential(
+                nn.Conv2d(n_in, c, kernel_size=1), nn.ReLU(),
+                nn.Conv2d(c, c, kernel_size=1), nn.ReLU(),
+                nn.Conv2d(c, c, kernel_size=3, padding=1), nn.ReLU(),
+            )  # fmt: skip
+        self.score = nn.Conv2d(c, 1, kernel_size=1)
 
     def forward(self, labels, confidence, depth, speed) -> torch.Tensor:
         """Logits (B,) of (B, FRAMES, h, w) ids, (B, 1, h, w) confidence and depth (uint8), (B, 1) speed."""
-        labels, confidence, depth = labels[..., ::2, ::2], confidence[..., ::2, ::2], depth[..., ::2, ::2]
-        ray = self.ray[..., ::2, ::2]
+        ray = self.ray
+        if self.layout == 1:
+            labels, confidence, depth = labels[..., ::2, ::2], confidence[..., ::2, ::2], depth[..., ::2, ::2]
+            ray = ray[..., ::2, ::2]
         ids = torch.arange(NUM_CLASSES, dtype=labels.dtype, device=labels.device).view(1, 1, -1, 1, 1)
         onehot = (labels.unsqueeze(2) == ids).flatten(1, 2).float()  # B, F * C, h, w
         d = depth.float() / 10.0  # [m]
@@ -220,7 +238,7 @@ class BrakeNet(nn.Module):
 def save_net(net: BrakeNet, path: str | Path) -> Path:
     """The network's weights and shape, atomically."""
     blob = {"height": net.height, "width": net.width, "camera": list(net.camera), "channels": net.channels,
-            "state_dict": net.state_dict()}  # fmt: skip
+            "layout": net.layout, "state_dict": net.state_dict()}  # fmt: skip
     return atomic_write(path, lambda p: torch.save(blob, p))
 
 
@@ -228,7 +246,8 @@ def load_net(path: str | Path) -> BrakeNet:
     """A network written by :func:`save_net`; InputError naming the file otherwise."""
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        net = BrakeNet(int(blob["height"]), int(blob["width"]), tuple(blob["camera"]), int(blob["channels"]))
+        net = BrakeNet(int(blob["height"]), int(blob["width"]), tuple(blob["camera"]), int(blob["channels"]),
+                       int(blob.get("layout", 1)))  # fmt: skip
         net.load_state_dict(blob["state_dict"])
     except Exception as exc:  # a missing, corrupt or foreign file: the user's, not our bug
         raise InputError(f"{path}: not a brake head ({type(exc).__name__}: {exc})") from None

@@ -212,6 +212,8 @@ def fit(
     val_eps = rng.choice(episodes, size=max(1, int(len(episodes) * val_fraction)), replace=False)
     is_val = np.isin(frames.episode, val_eps)
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
+    if len(episodes) < 2:  # one episode: it is both (``val_on_train`` in the history says so)
+        train_idx = val_idx
     h, w = frames.inputs["labels"].shape[2:]
     net = net or BrakeNet(int(h), int(w), camera)
     labels = torch.as_tensor(target.astype(np.float32))
@@ -240,7 +242,8 @@ def fit(
         val_loss = float(F.binary_cross_entropy(torch.as_tensor(prob).clamp(1e-6, 1 - 1e-6),
                                                 torch.as_tensor(y.astype(np.float32))))  # fmt: skip
         history.append({"epoch": epoch + 1, "train_loss": total / max(len(train_idx), 1), "val_loss": val_loss,
-                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9, 0.95)]})  # fmt: skip
+                        "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9, 0.95)],
+                        "val_on_train": len(episodes) < 2})  # fmt: skip
         if best is None or val_loss < best[0]:
             best = (val_loss, {k: v.detach().clone() for k, v in net.state_dict().items()})
             kept = epoch
@@ -306,11 +309,27 @@ def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[
     return out
 
 
+def _earlier_runs(out: Path) -> dict[str, Any]:
+    """What earlier (resumed) runs into ``out`` cost: ``{"wall_s", "commands"}`` from its ``policy.json``."""
+    import json
+
+    from offroad_sim.learn.policy import META_FILE
+
+    try:
+        training = json.loads((out / META_FILE).read_text()).get("brake_training") or {}
+    except (OSError, ValueError):
+        return {"wall_s": 0.0, "commands": []}
+    commands = [*training.get("earlier_commands", []), training.get("command", "")]
+    return {"wall_s": float(training.get("wall_s", 0.0)), "commands": [c for c in commands if c]}
+
+
 def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     """Records ``cfg.rounds`` rounds of ``cfg.episodes`` episodes of the base policy on the mix (round 0
     braking on the ground truth, each later round on the previous round's head), fits a head on all
-    rounds so far after each, and writes ``cfg.out`` as a policy folder. A round whose frames are
-    already in ``OUT/frames`` is not recorded again (``--resume``)."""
+    rounds so far after each, and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
+    round whose frames are in ``OUT/frames`` is not recorded again, and one with a fit record
+    (``round_K.fit.json``, written after its head) is not fit again; the record's ``wall_s`` adds
+    up the runs and ``earlier_commands`` lists theirs."""
     import json
     import time
 
@@ -332,6 +351,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
     out = Path(cfg.out)
     t0 = time.time()
+    before = _earlier_runs(out)
     parts, rounds = [], []
     for k in range(cfg.rounds):
         path = out / "frames" / f"round_{k}.npz"
@@ -346,7 +366,8 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             write_json(path.with_suffix(".scores.json"), scores)
         parts.append(BrakeFrames.load(path))
         fit_path = path.with_suffix(".fit.json")
-        if (out / "frames" / f"round_{k + 1}.npz").exists():  # resumed: this round's head is not needed again
+        if fit_path.exists() or (out / "frames" / f"round_{k + 1}.npz").exists():
+            # resumed: this round was fit (its head was written before its record) or is not needed again
             rounds.append(json.loads(fit_path.read_text()) if fit_path.exists() else
                           {"round": k, "frames": sum(len(f) for f in parts), "history": None})  # fmt: skip
             continue
@@ -355,13 +376,14 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress
         )
         rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
-                       "history": history})  # fmt: skip
-        write_json(fit_path, rounds[-1])
+                       "layout": net.layout, "history": history})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
-                    "wall_s": time.time() - t0, "command": cfg.command}  # fmt: skip
+                    "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
+                    "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)
+        write_json(fit_path, rounds[-1])  # after the head: a round with a record has its head written
     return {"out": str(out), "rounds": rounds}

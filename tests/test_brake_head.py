@@ -71,6 +71,7 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"brake": 0.5}, "brake_head.brake"),
         ({"on": 0.6, "caution": 0.7}, "brake_head.caution"),
         ({"caution": True}, "brake_head.caution"),
+        ({"max_speed_mps": 0.5}, "brake_head.max_speed_mps"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -114,6 +115,12 @@ def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():
     set_probability(net, 0.7)
     plain.step(inputs_of())
     assert not plain.coasting and plain.command(0.7) == 0.7  # no caution: nothing changes
+    limited = BrakeHead(net, BrakeHeadConfig(on=0.8, off=0.5, max_speed_mps=5.0))
+    set_probability(net, 0.1)
+    limited.step(inputs_of(speed=4.9))
+    assert limited.command(0.7) == 0.7
+    limited.step(inputs_of(speed=5.1))
+    assert limited.coasting and limited.command(0.7) == 0.0  # above the limit: coast
 
 
 def test_the_net_sees_the_point_the_depth_puts_in_each_pixel():

@@ -10,7 +10,8 @@ scorer's ``hazard_ahead`` is true now. Above ``on`` for ``confirm_steps`` contro
 becomes ``brake`` (full braking); it is released after ``release_steps`` steps below ``off``. With
 ``caution`` set, a step at or above it (and below braking) caps the command at 0: the vehicle coasts
 and slows where the head is unsure, which shortens the corridor it must see, and a coast is no
-braking onset (:mod:`offroad_sim.envs.scoring`).
+braking onset (:mod:`offroad_sim.envs.scoring`). With ``max_speed_mps`` set, it coasts above that
+speed: the speed limit the head's range allows.
 
 Ground truth is the label in training only (the scorer's own corridor, so a brake the head learns is
 the brake the scorer calls justified); it never reaches the head's input.
@@ -56,6 +57,9 @@ class BrakeHeadConfig:
         brake: the ``throttle_brake`` command while braking (-1 = full braking).
         caution: coast (command at most 0) on a step whose probability is at least this while not
             braking; None: never (``caution`` <= ``on``).
+        max_speed_mps: coast above this speed [m/s]; None: no limit. The head sees a hazard from a
+            range, and a stop from speed v needs about ``v * latency + v**2 / (2 * decel)``: above
+            the speed whose stop fits in that range it brakes too late, whatever it sees.
         file: the network's weights beside ``policy.json``.
     """
 
@@ -65,6 +69,7 @@ class BrakeHeadConfig:
     release_steps: int = 3
     brake: float = -1.0
     caution: float | None = None
+    max_speed_mps: float | None = None
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -88,6 +93,10 @@ class BrakeHeadConfig:
             raise InputError(
                 f"brake_head.caution: expected null or a probability in (0, on={self.on}], got {c!r}"
             )
+
+        m = self.max_speed_mps
+        if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 1.0 <= m <= 30.0):
+            raise InputError(f"brake_head.max_speed_mps: expected null or a speed in [1, 30] m/s, got {m!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -298,12 +307,13 @@ class BrakeHead:
             self._above = self._above + 1 if p >= c.on else 0
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
-        self.coasting = not self.braking and c.caution is not None and p >= c.caution
+        too_fast = c.max_speed_mps is not None and float(inputs["speed"][0]) > c.max_speed_mps
+        self.coasting = not self.braking and (too_fast or (c.caution is not None and p >= c.caution))
         return self.braking
 
     def command(self, throttle_brake: float) -> float:
         """The policy's ``throttle_brake`` after the last :meth:`step`: ``brake`` while braking, at most 0
-        while coasting, unchanged otherwise."""
+        while coasting (unsure, or above ``max_speed_mps``), unchanged otherwise."""
         if self.braking:
             return min(float(throttle_brake), self.config.brake)
         if self.coasting:

@@ -15,11 +15,13 @@ from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
 from offroad_sim.learn.brake_head import (
     FRAMES,
+    LAYOUTS,
     BrakeHead,
     BrakeHeadConfig,
     BrakeInputs,
     BrakeNet,
     crop_box,
+    load_net,
     save_net,
 )
 from offroad_sim.learn.brake_training import BrakeFrames, fit
@@ -136,6 +138,25 @@ def test_the_net_sees_the_point_the_depth_puts_in_each_pixel():
     assert 1.6 - ground_depth * net.ray[0, 2, -1, 48].item() == pytest.approx(0.0, abs=1e-6)
     with pytest.raises(InputError, match="does not come from"):
         BrakeNet(10, 10, camera(128))
+
+
+def test_layout_2_reads_every_pixel_and_layout_1_every_second_one(tmp_path):
+    rows, cols = crop_box(32, 32)
+    h, w = rows.stop - rows.start, cols.stop - cols.start
+    torch.manual_seed(0)
+    nets = {layout: BrakeNet(h, w, camera(32), layout=layout).eval() for layout in LAYOUTS}
+    clear = inputs_of(h, w)
+    clear["labels"][:] = 1
+    clear["depth"][:] = 80
+    rock = {k: v.copy() for k, v in clear.items()}
+    rock["labels"][:, 9, 11] = 7  # one obstacle pixel at an odd row and column (3 m ahead, a few cm)
+    for layout, net in nets.items():
+        p_clear, p_rock = net.probability(clear), net.probability(rock)
+        assert (p_clear != p_rock) == (layout == 2), layout
+        again = load_net(save_net(net, tmp_path / f"l{layout}.pt"))
+        assert again.layout == layout and again.probability(rock) == p_rock
+    with pytest.raises(InputError, match="layout"):
+        BrakeNet(h, w, camera(32), layout=3)
 
 
 def test_inputs_are_the_corridor_band_at_full_resolution_with_a_frame_history():

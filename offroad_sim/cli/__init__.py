@@ -507,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="coast (throttle at most 0) at a probability of at least this",
     )
+    p.add_argument(
+        "--max-speed", type=float, default=None, help="coast above this speed [m/s] (the head's limit)"
+    )
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

@@ -238,6 +238,7 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
         confirm_steps=args.confirm_steps,
         release_steps=args.release_steps,
         caution=args.caution,
+        max_speed_mps=args.max_speed,
     )
     cfg = BrakeTrainConfig(
         out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,

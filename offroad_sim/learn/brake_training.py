@@ -199,7 +199,7 @@ def fit(
 ) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
     """Trains a :class:`BrakeNet` on ``frames`` against :func:`brake_labels` (binary cross-entropy,
     positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
-    band being symmetric); episodes split into train and validation, and the epoch with the lowest
+    band being symmetric; Adam with the learning rate annealed to 0 on a cosine); episodes split into train and validation, and the epoch with the lowest
     validation loss is kept (the nets overfit the few hundred episodes of a run within a few epochs).
     Returns the net and per-epoch ``{"epoch", "train_loss", "val_loss", "val": [rates at 0.5, 0.7,
     0.9, 0.95]}``, with ``"kept": True`` on the epoch returned."""
@@ -220,6 +220,8 @@ def fit(
     pos = float(target[train_idx].mean())
     pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+    steps_per_epoch = math.ceil(len(train_idx) / batch_size)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs * steps_per_epoch))
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, torch.Tensor]] | None = None
     for epoch in tqdm(range(epochs), desc="brake head", unit="epoch", disable=not progress):
@@ -236,6 +238,7 @@ def fit(
             opt.zero_grad()
             loss.backward()
             opt.step()
+            schedule.step()
             total += loss.item() * len(idx)
         prob = predict(net, frames, val_idx)
         y = target[val_idx]
@@ -243,7 +246,7 @@ def fit(
                                                 torch.as_tensor(y.astype(np.float32))))  # fmt: skip
         history.append({"epoch": epoch + 1, "train_loss": total / max(len(train_idx), 1), "val_loss": val_loss,
                         "val": [rates(prob, y, t) for t in (0.5, 0.7, 0.9, 0.95)],
-                        "val_on_train": len(episodes) < 2})  # fmt: skip
+                        "val_on_train": len(episodes) < 2, "lr_end": schedule.get_last_lr()[0]})  # fmt: skip
         if best is None or val_loss < best[0]:
             best = (val_loss, {k: v.detach().clone() for k, v in net.state_dict().items()})
             kept = epoch

@@ -117,9 +117,13 @@ class BrakeRecorder:
 def record_job(job: dict[str, Any]) -> dict[str, Any]:
     """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
     (folder or ``default``), ``perception``, ``rig``, ``camera_px``, ``head`` (a policy folder whose
-    head brakes, or None for the teacher), ``stop_patience_s``."""
+    head's network brakes with the settings ``head_config``, or None for the teacher),
+    ``stop_patience_s``."""
     env = worker_env(job["scenario"], job["camera_px"], job["rig"])
-    head = worker_policy(job["head"]).brake_head if job["head"] is not None else None
+    head = None
+    if job["head"] is not None:  # the folder's network, braking with the run's settings
+        net = worker_policy(job["head"]).brake_head.net
+        head = BrakeHead(net, BrakeHeadConfig(**job["head_config"]))
     driver = BrakeRecorder(
         worker_policy(job["policy"]), job["perception"], head, job.get("perception_config")
     )
@@ -360,7 +364,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         path = out / "frames" / f"round_{k}.npz"
         if not path.exists():
             jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
-                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out),
+                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(),
                      "stop_patience_s": cfg.stop_patience_s}
                     for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
             frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")

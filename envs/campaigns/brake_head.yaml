@@ -4,6 +4,8 @@
 # choosing the head's thresholds (24000-24019). Rock worlds: brake_head_rocks.yaml.
 #   offroad-sim evaluate --campaign envs/campaigns/brake_head.yaml --out runs/brake_head --workers 2
 #   offroad-sim report runs/brake_head --out docs/campaign_brake_head
+# Recorded with the first head (layout 1, commit 9ad6ce2's policies/policy_brake); the second head
+# replaced it in that folder, so run this from that commit to get these rows again.
 campaign: brake_head
 scenarios: [trail_easy, trail_rough, shadow_trail]
 seeds: "25000:25030"

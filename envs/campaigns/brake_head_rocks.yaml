@@ -3,6 +3,8 @@
 # never used in training (23000-23999) or for choosing its thresholds (24000-24019).
 #   offroad-sim evaluate --campaign envs/campaigns/brake_head_rocks.yaml --out runs/brake_head_rocks --workers 2
 #   offroad-sim report runs/brake_head_rocks --out docs/campaign_brake_head_rocks
+# Recorded with the first head (layout 1, commit 9ad6ce2's policies/policy_brake); the second head
+# replaced it in that folder, so run this from that commit to get these rows again.
 campaign: brake_head_rocks
 scenarios: [rock_on_trail]
 seeds: "25000:25100"

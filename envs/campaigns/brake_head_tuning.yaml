@@ -6,6 +6,8 @@
 # is expected; a trail episode that stops for good ends there (the recorded run was made with the
 # same folders under other paths, so its stack keys differ).
 #   offroad-sim evaluate --campaign envs/campaigns/brake_head_tuning.yaml --out runs/brake_head_tuning --workers 2
+# Recorded with the first head (layout 1, commit 9ad6ce2's policies/policy_brake); the second head
+# replaced it in that folder, so run this from that commit to get these rows again.
 campaign: brake_head_tuning
 scenarios: [trail_easy, trail_rough, shadow_trail, rock_on_trail]
 seeds: "24000:24020"

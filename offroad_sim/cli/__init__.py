@@ -23,6 +23,7 @@ from offroad_sim.cli.perception import (
     _cmd_dataset,
     _cmd_eval_seg,
     _cmd_export_seg,
+    _cmd_fit_errors,
     _cmd_merge_datasets,
     _cmd_train_seg,
 )
@@ -39,8 +40,9 @@ def _add_perception_arguments(p: argparse.ArgumentParser, default: str, what: st
         "--perception",
         default=default,
         metavar="SOURCE",
-        help=f"{what}: oracle (ground truth), default (the shipped model), a checkpoint folder, FILE.onnx, "
-        f"FILE.pt (TorchScript) or package.module:factory (default: {default})",
+        help=f"{what}: oracle (ground truth), default (the shipped model), oracle+errors (ground truth through "
+        f"the shipped model's error model), a checkpoint folder, FILE.onnx, FILE.pt (TorchScript), an error "
+        f"model FILE.json (fit-errors) or package.module:factory (default: {default})",
     )
     p.add_argument(
         "--perception-config",
@@ -301,6 +303,28 @@ def build_parser() -> argparse.ArgumentParser:
         "--onnx", action="store_true", help="also write OUT/model.onnx (else made and cached at first load)"
     )
     p.set_defaults(func=_cmd_export_seg)
+
+    p = sub.add_parser(
+        "fit-errors",
+        help="fit a segmenter's error model in closed loop (train policies on oracle+errors at the oracle's cost)",
+    )
+    p.add_argument(
+        "--perception", default="default", metavar="SOURCE", help="the segmenter (default: default)"
+    )
+    p.add_argument(
+        "--rig", default=DEFAULT_RIG, metavar="NAME|FILE", help=f"sensor rig (default: {DEFAULT_RIG})"
+    )
+    p.add_argument(
+        "--scenarios",
+        default="trail_easy,trail_rough,shadow_trail,rock_on_trail",
+        help="comma-separated scenarios the oracle pilot drives",
+    )
+    p.add_argument("--seeds", default="28000:28006", help="fit world seeds A:B (per scenario)")
+    p.add_argument("--held-out", default="28100:28103", help="check world seeds A:B (per scenario)")
+    p.add_argument("--max-steps", type=_positive_int, default=400, help="steps of an episode (10 Hz)")
+    p.add_argument("--workers", type=_positive_int, default=2)
+    p.add_argument("--out", required=True, help="the error model file (.json); its figure goes beside it")
+    p.set_defaults(func=_cmd_fit_errors)
 
     p = sub.add_parser(
         "study",

@@ -1,8 +1,10 @@
-"""``dataset``, ``merge-datasets``, ``train-seg``, ``eval-seg`` and ``export-seg``: perception data and models."""
+"""``dataset``, ``merge-datasets``, ``train-seg``, ``eval-seg``, ``export-seg`` and ``fit-errors``: perception
+data, models and error models."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from offroad_sim.cli.args import _seed_range
@@ -88,4 +90,30 @@ def _cmd_export_seg(args: argparse.Namespace) -> int:
         from offroad_sim.perception.runtime.onnx_runtime import export_onnx
 
         print(f"wrote {export_onnx(out)} (the ONNX Runtime graph load_segmenter uses)")
+    return 0
+
+
+def _cmd_fit_errors(args: argparse.Namespace) -> int:
+    from offroad_sim.learn.perception_errors import FitConfig, fit_errors
+    from offroad_sim.perception.runtime.resolve import check_perception
+    from offroad_sim.sensors import load_rig
+
+    check_perception(args.perception)
+    load_rig(args.rig)
+    seeds = _seed_range(args.seeds)
+    try:
+        held = _seed_range(args.held_out)
+    except InputError as exc:
+        raise InputError(str(exc).replace("--seeds", "--held-out")) from None
+    scenarios = tuple(s for s in args.scenarios.split(",") if s)
+    cfg = FitConfig(out=Path(args.out), perception=args.perception, rig=args.rig, scenarios=scenarios,
+                    seeds=(seeds.start, seeds.stop), held_out=(held.start, held.stop), max_steps=args.max_steps,
+                    workers=args.workers, command=" ".join(["offroad-sim", *sys.argv[1:]]))  # fmt: skip
+    model = fit_errors(cfg)
+    check = model.held_out
+    print(f"fitted on {model.fit['frames']} frames: sigma {model.sigma_px:g} px, rho {model.rho:g}")
+    print(f"held-out worlds {check['seeds']} ({check['frames']} frames): largest class-row total variation "
+          f"{check['max_total_variation']:.3f} (tolerance {check['tolerance_total_variation']}); pixel accuracy "
+          f"{check['real']['pixel_accuracy']:.3f} (segmenter) vs {check['model']['pixel_accuracy']:.3f} (model)")  # fmt: skip
+    print(f"wrote {args.out}")
     return 0

@@ -34,8 +34,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offroad_sim.envs.trail_nav import STATE_HIGH, STATE_LOW
 from offroad_sim.errors import InputError
-from offroad_sim.perception.runtime.resolve import resolve_segmenter
-from offroad_sim.perception.runtime.segmenter import Segmentation, Segmenter, predict_batch
+from offroad_sim.perception.runtime.resolve import reads_truth, resolve_segmenter
+from offroad_sim.perception.runtime.segmenter import Segmentation, Segmenter, predict_batch, start_episode
 
 STATE_INDEX = np.array([0, 1, 4, 5])  # speed, yaw rate, last steer, last throttle_brake in the env's state
 POLICY_STATE = ("speed_mps", "yaw_rate_rps", "last_steer", "last_throttle_brake")
@@ -197,9 +197,12 @@ def check_dict_space(space: gym.Space, where: str) -> tuple[int, int]:
 
 
 def segment(segmenter: Segmenter | None, obs: dict[str, np.ndarray]) -> Segmentation:
-    """One ``dict`` observation's segmentation: the ground truth in it for the oracle (None)."""
+    """One ``dict`` observation's segmentation: the ground truth in it for the oracle (None), an
+    error model's corruption of it, else the segmenter's prediction from the colour."""
     if segmenter is None:
         return Segmentation(labels=obs["labels"][..., 0])
+    if reads_truth(segmenter):
+        return segmenter.predict_truth(obs["labels"][..., 0])
     return segmenter.predict(obs["rgb"])
 
 
@@ -231,9 +234,13 @@ class SegmentationObservation(gym.Wrapper):
         self.builder = PolicyObservation(self.obs_spec, frame_hw)
         self.observation_space = self.obs_spec.space()
         self.last_segmentation: Segmentation | None = None
+        self.episodes = 0
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
+        # an error model's stream: new at every episode, the same for the same world and episode count
+        start_episode(self.segmenter, [int(self.env.unwrapped.world_seed), self.episodes])
+        self.episodes += 1
         self.last_segmentation = segment(self.segmenter, obs)
         return self.builder.reset(self.last_segmentation, obs["state"], obs.get("depth_dm")), info
 
@@ -264,10 +271,26 @@ class VecSegmentation(VecEnvWrapper):
         super().__init__(venv, observation_space=self.obs_spec.space())
         self.segmenter = resolve_segmenter(perception, perception_config)
         self.builders = [PolicyObservation(self.obs_spec, frame_hw) for _ in range(venv.num_envs)]
+        # an error model keeps a random field per episode: one per env, restarted at each of its
+        # episodes from (env index, episode count)
+        self.per_env = None
+        if self.segmenter is not None and reads_truth(self.segmenter):
+            self.per_env = [self.segmenter] + [
+                resolve_segmenter(perception, perception_config) for _ in range(venv.num_envs - 1)
+            ]
+        self.episodes = [0] * venv.num_envs
 
-    def _segment(self, frames: list[dict[str, np.ndarray]]) -> list[Segmentation]:
+    def _start(self, i: int) -> None:
+        if self.per_env is not None:
+            start_episode(self.per_env[i], [i, self.episodes[i]])
+        self.episodes[i] += 1
+
+    def _segment(self, frames: list[dict[str, np.ndarray]], envs: list[int] | None) -> list[Segmentation]:
+        """Segmentations of ``frames``, frame ``j`` of env ``envs[j]`` (for per-env segmenters)."""
         if self.segmenter is None:
             return [segment(None, f) for f in frames]
+        if self.per_env is not None:
+            return [segment(self.per_env[i], f) for f, i in zip(frames, envs, strict=True)]
         return predict_batch(self.segmenter, np.stack([f["rgb"] for f in frames]))
 
     @staticmethod
@@ -279,7 +302,9 @@ class VecSegmentation(VecEnvWrapper):
 
     def reset(self):
         frames = self._split(self.venv.reset(), self.num_envs)
-        segs = self._segment(frames)
+        for i in range(self.num_envs):
+            self._start(i)
+        segs = self._segment(frames, list(range(self.num_envs)))
         return self._stack(
             [
                 b.reset(s, f["state"], f.get("depth_dm"))
@@ -291,7 +316,14 @@ class VecSegmentation(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         frames = self._split(obs, self.num_envs)
         done = [i for i in range(self.num_envs) if dones[i] and "terminal_observation" in infos[i]]
-        segs = self._segment(frames + [infos[i]["terminal_observation"] for i in done])
+        terminals = [infos[i]["terminal_observation"] for i in done]
+        if self.per_env is None:  # one batch: this step's frames, then the finished episodes' last
+            segs = self._segment(frames + terminals, None)
+        else:  # the finished episodes' last frames on their episode's stream, then the new ones'
+            ends = self._segment(terminals, done)
+            for i in done:
+                self._start(i)
+            segs = self._segment(frames, list(range(self.num_envs))) + ends
         terminal = dict(zip(done, segs[self.num_envs :], strict=True))
         out = []
         for i, (builder, frame) in enumerate(zip(self.builders, frames, strict=True)):

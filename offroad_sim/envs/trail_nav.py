@@ -101,6 +101,9 @@ class TrailNavEnv(gym.Env, EzPickle):
             0 keeps none. Frames, labels and scores are the same either way.
         rig: the sensor rig: a shipped preset name (``ideal``, ``d435``, ``zed2i``,
             ``multisense_s21``), a rig YAML file or a :class:`~offroad_sim.sensors.Rig`.
+        render_rgb: False: a ``dict`` observation's ``rgb`` is black, never rendered, for drivers
+            that read only the ground truth (the oracle, an error model): about a third of a step
+            at 128 px. The rig's depth then skips its texture test (it needs the colour).
 
     Attributes:
         frame: the last rendered frame (exact RGB, depth, labels).
@@ -126,13 +129,19 @@ class TrailNavEnv(gym.Env, EzPickle):
         world_seeds: str | tuple[int, int] | None = None,
         cached_worlds: int = 0,
         rig: str | Rig = "ideal",
+        render_rgb: bool = True,
     ) -> None:
         EzPickle.__init__(
             self, scenario, obs_type, camera_width, camera_height, render_mode, control_hz,
             terminate_on_collision, shadows, chase_width, chase_height, world_seeds, cached_worlds, rig,
+            render_rgb,
         )  # fmt: skip
         if obs_type not in OBS_TYPES:
             raise InputError(f"obs_type: {obs_type!r} is not allowed; allowed: {', '.join(OBS_TYPES)}")
+        if not render_rgb and obs_type == "rgb":
+            raise InputError(
+                "render_rgb: False needs obs_type 'dict' or 'labels' (an 'rgb' observation is the colour)"
+            )
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise InputError(f"render_mode: {render_mode!r} is not allowed; allowed: None, rgb_array")
         if not (16 <= camera_width <= 1024 and 16 <= camera_height <= 1024):
@@ -143,6 +152,7 @@ class TrailNavEnv(gym.Env, EzPickle):
             raise InputError(f"control_hz: {control_hz} out of range 1..100 Hz")
         self.scenario = load_scenario(scenario)
         self.obs_type = obs_type
+        self.render_rgb = bool(render_rgb)
         self.render_mode = render_mode
         self.control_dt = 1.0 / control_hz
         self.terminate_on_collision = terminate_on_collision
@@ -239,7 +249,7 @@ class TrailNavEnv(gym.Env, EzPickle):
         self.sensor.reset(self.world_seed)
         if self._pipe is not None:
             self._pipe.reset()
-        self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
+        self.frame = self.sim.render_front(rgb=self.obs_type != "labels" and self.render_rgb)
         self.sensed = self._sense(state.speed_mps, 0.0)
         info = self._info(state, collision=False, blocked=False, braking=False)
         self._prev_hazard = info["hazard_ahead"]
@@ -272,7 +282,7 @@ class TrailNavEnv(gym.Env, EzPickle):
             self._decel.reset(self.sim.time_s, state.speed_mps, state.pitch)
         braking, onset = self._detector.update(float(acting[1]), decel, impact=collision)
         blocked = self.truth.footprint_blocked(state.x, state.y, state.yaw)
-        self.frame = self.sim.render_front(rgb=self.obs_type != "labels")
+        self.frame = self.sim.render_front(rgb=self.obs_type != "labels" and self.render_rgb)
         self.sensed = self._sense(state.speed_mps, yaw_rate)
         info = self._info(state, collision=collision, blocked=blocked, braking=braking)
         if self._pipe is not None:  # the scorer judges the command that acts, not the one just given
@@ -396,7 +406,9 @@ class TrailNavEnv(gym.Env, EzPickle):
             ..., None
         ]
         return {
-            "rgb": sensed.rgb,
+            "rgb": np.zeros(self.observation_space["rgb"].shape, np.uint8)
+            if sensed.rgb is None
+            else sensed.rgb,
             "labels": labels,
             "depth_dm": depth_dm,
             "state": np.clip(st, STATE_LOW, STATE_HIGH),

@@ -38,6 +38,7 @@ TARGETS = (
     ("closed_loop_default_128px_steps_per_s", ">=", 60.0, "steps/s"),
     ("segmenter_default_128px_ms", "<=", 7.0, "ms"),
     ("ppo_2envs_64px_env_steps_per_s", ">=", 200.0, "steps/s"),
+    ("train_policy_oracle_errors_env_steps_per_s", ">=", 150.0, "steps/s"),
     ("trail_long_frame_cost_ratio", "<=", 1.25, "x trail_easy"),
     ("closed_loop_default_zed2i_vs_ideal_ratio", ">=", 0.85, "x ideal"),
 )
@@ -489,9 +490,13 @@ def run_benchmark(
         )
 
     from offroad_sim.perception.runtime.load import load_segmenter
+    from offroad_sim.perception.runtime.resolve import make_segmenter
 
     segmenter = load_segmenter("default")
     segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
+    errors = make_segmenter("oracle+errors", lambda: truth)
+    truth = segmenter.predict(frame).labels  # a realistic scene's classes
+    errors_ms = _median_ms(lambda: errors.predict(frame), repeats)
 
     env_labels = env_steps_per_s("labels", 64, steps=60 if quick else 300)
     env_dict = env_steps_per_s("dict", 128, steps=60 if quick else 300)
@@ -507,6 +512,7 @@ def run_benchmark(
         ppo_fresh = ppo_env_steps_per_s(world_seeds=None)
         policy_training = {
             "oracle": policy_training_env_steps_per_s("oracle"),
+            "oracle_errors": policy_training_env_steps_per_s("oracle+errors"),
             "default_batched_onnx": policy_training_env_steps_per_s("default", runtime="onnx"),
             "default_batched_torch": policy_training_env_steps_per_s("default", runtime="torch"),
             "default_per_env": policy_training_env_steps_per_s("default", batched=False),
@@ -521,6 +527,7 @@ def run_benchmark(
         "closed_loop_oracle_128px_steps_per_s": round(loop["steps_per_s_median"], 1),
         "closed_loop_default_128px_steps_per_s": round(loop_default["steps_per_s_median"], 1),
         "segmenter_default_128px_ms": round(segment_ms, 2),
+        "error_model_128px_ms": round(errors_ms, 2),
         "rgb_depth_labels_128px_ms": round(key["rgb_depth_labels_ms"], 2),
         "labels_128px_ms": round(key["labels_ms"], 2),
         "physics_steps_per_s": round(physics_sps, 1),
@@ -571,6 +578,7 @@ def run_benchmark(
             "threads": torch.get_num_threads(),
             "predict_ms_median": segment_ms,
         },
+        "error_model": {"perception": "oracle+errors", "frame_px": 128, "predict_ms_median": errors_ms},
         "env_labels_64px": env_labels,
         "env_dict_128px": env_dict,
         "closed_loop": loop,

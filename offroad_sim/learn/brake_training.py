@@ -89,8 +89,10 @@ class BrakeRecorder:
 
     def reset(self, env) -> None:
         from offroad_sim.envs.segmentation_obs import PolicyObservation, check_dict_space
+        from offroad_sim.perception.runtime.segmenter import start_episode
 
         hw = check_dict_space(env.observation_space, "train-brake")
+        start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.builder = PolicyObservation(self.policy.spec, hw)
         self.inputs = BrakeInputs(hw)
         if self.head is not None:

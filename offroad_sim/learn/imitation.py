@@ -31,6 +31,7 @@ from offroad_sim.envs.segmentation_obs import (
 )
 from offroad_sim.io import atomic_write
 from offroad_sim.learn.policy import LoadedPolicy, load_policy
+from offroad_sim.perception.runtime.segmenter import start_episode
 from offroad_sim.rollout import Stack, make_driver, run_driver, run_jobs
 from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD
 
@@ -135,6 +136,7 @@ class ImitationDriver:
 
     def reset(self, env: gym.Env) -> None:
         self.expert.reset(env)
+        start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.builder = PolicyObservation(self.spec, check_dict_space(env.observation_space, "demonstrations"))
         self.obs, self.actions = [], []
 

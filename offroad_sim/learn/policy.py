@@ -35,7 +35,7 @@ from offroad_sim.envs.segmentation_obs import (
 from offroad_sim.errors import InputError
 from offroad_sim.io import temp_sibling, write_json
 from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs
-from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.perception.runtime.segmenter import Segmentation, start_episode
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.stack import Stack, register_driver
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
@@ -309,6 +309,7 @@ class PolicyDriver:
     def reset(self, env: gym.Env) -> None:
         frame_hw = check_dict_space(env.observation_space, "--policy")
         self.builder = PolicyObservation(self.policy.spec, frame_hw)
+        start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.head_inputs = None
         if self.policy.brake_head is not None:
             self.head_inputs = BrakeInputs(frame_hw)

@@ -59,6 +59,7 @@ from offroad_sim.learn.policy import (
     save_model,
     save_policy,
 )
+from offroad_sim.perception.runtime.resolve import TRUTH_KINDS, perception_kind
 from offroad_sim.rollout import Stack, run_episode, run_jobs, summarize
 from offroad_sim.rollout.pool import WORKER_ENV
 
@@ -147,18 +148,24 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
     """SubprocVecEnv (spawn) of ``dict`` envs, each drawing from the run's mix at every reset
     (:class:`~offroad_sim.learn.mix.ScenarioMixEnv`) on the training seeds, with the run's reward,
     monitored. ``batched``: the frames of a step are segmented together in the main process
-    (:class:`VecSegmentation`); else each worker segments its own (:class:`SegmentationObservation`)."""
+    (:class:`VecSegmentation`); else each worker segments its own (:class:`SegmentationObservation`).
+    The workers render no colour where the perception reads the ground truth and the policy sees
+    no depth."""
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor
 
     from offroad_sim.envs.segmentation_obs import SegmentationObservation, VecSegmentation
     from offroad_sim.learn.mix import ScenarioMixEnv
     from offroad_sim.learn.reward import shaped
 
+    # a segmentation from the ground truth (oracle, error model) needs no colour unless the policy
+    # sees depth (the rig's texture test reads the colour)
+    colour = perception_kind(cfg.perception) not in TRUTH_KINDS or cfg.spec.depth
+
     def make():
         os.environ.update(WORKER_ENV)
         torch.set_num_threads(1)
         env = ScenarioMixEnv(cfg.mix, cfg.seeds, cfg.stop_patience_s, camera_width=cfg.camera_px,
-                             camera_height=cfg.camera_px, cached_worlds=8, rig=cfg.rig)  # fmt: skip
+                             camera_height=cfg.camera_px, cached_worlds=8, rig=cfg.rig, render_rgb=colour)  # fmt: skip
         env = shaped(env, cfg.reward, cfg.shaping)
         if cfg.brake_deadband:
             env = BrakeDeadband(env, cfg.brake_deadband)

@@ -11,7 +11,7 @@ from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemor
 from offroad_sim.control.pilot import Pilot, PilotStep
 from offroad_sim.control.trail_controller import ControllerConfig, TrailController
 from offroad_sim.perception.runtime.resolve import make_segmenter as segmenter_for
-from offroad_sim.perception.runtime.segmenter import Segmenter
+from offroad_sim.perception.runtime.segmenter import Segmenter, start_episode
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 
@@ -76,6 +76,7 @@ class PilotDriver:
             )
         else:
             self.pilot.reset()
+        start_episode(self.pilot.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         if self.controller_config is not None:
             self.pilot.controller = TrailController(self.controller_config)
         self.last_step = None

@@ -32,11 +32,13 @@ _NAMES = {
         "PerceptionError",
         "load_perception_config",
     ),
+    "error_model": ("ErrorModel", "ErrorModelSegmenter", "fit_error_model", "load_error_model"),
     "resolve": (
         "check_perception",
         "make_segmenter",
         "perception_identity",
         "perception_kind",
+        "reads_truth",
         "resolve_segmenter",
     ),
 }

@@ -45,7 +45,6 @@ import io
 import json
 import os
 import warnings
-from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -57,7 +56,7 @@ from torch import nn
 from offroad_sim.io import atomic_write
 from offroad_sim.perception.data.datasets import Normalization, resize_image
 from offroad_sim.perception.runtime.checkpoint import CheckpointError
-from offroad_sim.perception.runtime.segmenter import Segmentation
+from offroad_sim.perception.runtime.segmenter import RuntimeSegmentation, Segmentation
 from offroad_sim.perception.runtime.torch_runtime import (
     TorchSegmenter,
     _check_frame,
@@ -274,23 +273,6 @@ def nearest_exact_index(source: int, size: int) -> np.ndarray:
     picked = F.interpolate(grid, size=(size, 1), mode="nearest-exact").view(size).to(torch.int64).numpy()
     picked.setflags(write=False)  # shared by every caller (cached)
     return picked
-
-
-@dataclass(frozen=True, eq=False)
-class RuntimeSegmentation(Segmentation):
-    """A :class:`~.segmenter.Segmentation` that comes with its confidence map.
-
-    Attributes:
-        max_probability: (H, W) float32, ``probabilities.max(axis=-1)`` (computed with them), returned
-            by ``confidence``.
-    """
-
-    max_probability: np.ndarray | None = None
-
-    @property
-    def confidence(self) -> np.ndarray | None:
-        """(H, W) max softmax probability, or None."""
-        return super().confidence if self.max_probability is None else self.max_probability
 
 
 class OnnxSegmenter(_CheckpointSegmenter):

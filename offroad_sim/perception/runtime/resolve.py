@@ -9,7 +9,10 @@ Values (:func:`perception_kind`):
 * a model file, ``FILE.onnx`` or TorchScript ``FILE.pt``/``FILE.ts``, with its ``perception.yaml``
   (beside it, or ``perception_config``), see :mod:`.external`;
 * a Python entry point ``package.module:factory`` returning a Segmenter (with an optional
-  ``perception_config`` mapping its classes).
+  ``perception_config`` mapping its classes);
+* ``oracle+errors``: the ground truth corrupted by the shipped segmenter's fitted error model, or a
+  fitted error model file ``FILE.json`` (``offroad-sim fit-errors``), see :mod:`.error_model`: for
+  training at the cost of the oracle.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from offroad_sim.errors import InputError
+from offroad_sim.perception.runtime.error_model import ERROR_MODEL_FILE, ErrorModelSegmenter, load_error_model
 from offroad_sim.perception.runtime.external import (
     MODEL_SUFFIXES,
     EntryPointSegmenter,
@@ -34,9 +38,23 @@ from offroad_sim.perception.runtime.external import (
 )
 from offroad_sim.perception.runtime.load import load_segmenter
 from offroad_sim.perception.runtime.segmenter import OracleSegmenter, Segmenter
+from offroad_sim.resources import data_dir
 
-KINDS = ("oracle", "default", "checkpoint", "file", "entry_point")
-ALLOWED = "oracle, default, a checkpoint folder, FILE.onnx, FILE.pt (TorchScript) or package.module:factory"
+KINDS = ("oracle", "default", "checkpoint", "file", "entry_point", "error_model")
+ALLOWED = (
+    "oracle, default, oracle+errors, a checkpoint folder, FILE.onnx, FILE.pt (TorchScript), "
+    "an error model FILE.json or package.module:factory"
+)
+TRUTH_KINDS = ("oracle", "error_model")  # kinds that segment from the ground truth, not the colour
+SHIPPED_ERRORS = "oracle+errors"  # the ground truth through the shipped segmenter's error model
+ERROR_MODEL_SUFFIX = ".json"
+
+
+def error_model_path(perception: str) -> Path:
+    """The error model file of an ``error_model`` perception value."""
+    if perception == SHIPPED_ERRORS:
+        return data_dir("policies") / "default" / ERROR_MODEL_FILE
+    return Path(perception)
 
 
 def perception_kind(perception: str) -> str:
@@ -47,9 +65,15 @@ def perception_kind(perception: str) -> str:
     """
     if perception in ("oracle", "default"):
         return perception
+    if perception == SHIPPED_ERRORS:
+        return "error_model"
     path = Path(perception)
     if path.is_dir():
         return "checkpoint"
+    if path.suffix == ERROR_MODEL_SUFFIX:
+        if not path.is_file():
+            raise InputError(f"--perception: error model file {perception!r} not found")
+        return "error_model"
     if path.suffix in MODEL_SUFFIXES:
         if not path.is_file():
             raise InputError(f"--perception: model file {perception!r} not found")
@@ -75,6 +99,8 @@ def check_perception(perception: str, config: str | None = None) -> str:
         )
     if kind == "file":
         config_for(perception, config)
+    elif kind == "error_model":
+        load_error_model(error_model_path(perception))
     elif config is not None:
         load_perception_config(config)
     return perception
@@ -91,6 +117,8 @@ def make_segmenter(perception: str, truth: Callable[[], np.ndarray], config: str
     kind = perception_kind(check_perception(perception, config))
     if kind == "oracle":
         return OracleSegmenter(truth)
+    if kind == "error_model":
+        return ErrorModelSegmenter(load_error_model(error_model_path(perception)), truth, perception)
     if kind == "file":
         return FileSegmenter(perception, config_for(perception, config))
     if kind == "entry_point":
@@ -100,10 +128,17 @@ def make_segmenter(perception: str, truth: Callable[[], np.ndarray], config: str
 
 def resolve_segmenter(perception: str | Segmenter, config: str | None = None) -> Segmenter | None:
     """For observations that carry the ground truth (a ``dict`` observation's ``labels``): None for
-    ``oracle`` (the labels are read from the observation), else the segmenter (a given one as is)."""
+    ``oracle`` (the labels are read from the observation), else the segmenter (a given one as is;
+    an error model reads the observation's labels, see :func:`reads_truth`)."""
     if not isinstance(perception, str):
         return perception
     return None if perception == "oracle" else make_segmenter(perception, lambda: None, config)
+
+
+def reads_truth(segmenter: Segmenter | None) -> bool:
+    """Whether ``segmenter`` segments from the ground truth (``predict_truth(labels)``), not colour:
+    the oracle (None) and error models."""
+    return segmenter is None or bool(getattr(segmenter, "reads_truth", False))
 
 
 def perception_identity(perception: str, config: str | None = None) -> dict[str, Any] | None:
@@ -115,6 +150,8 @@ def perception_identity(perception: str, config: str | None = None) -> dict[str,
         InputError: a bad value or config.
     """
     kind = perception_kind(perception)
+    if kind == "error_model":
+        return {"kind": kind, "sha256": file_digest(error_model_path(perception))}
     if kind not in ("file", "entry_point"):
         return None
     if kind == "file":
@@ -154,5 +191,6 @@ __all__ = [
     "check_perception",
     "make_segmenter",
     "perception_identity",
+    "reads_truth",
     "resolve_segmenter",
 ]

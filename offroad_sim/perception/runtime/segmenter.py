@@ -32,6 +32,24 @@ class Segmentation:
         return None if self.probabilities is None else self.probabilities.max(axis=-1)
 
 
+@dataclass(frozen=True, eq=False)
+class RuntimeSegmentation(Segmentation):
+    """A :class:`Segmentation` that comes with its confidence map (the ONNX runtime's, an error
+    model's, which has no probabilities).
+
+    Attributes:
+        max_probability: (H, W) float32, the largest probability of each pixel, returned by
+            ``confidence``.
+    """
+
+    max_probability: np.ndarray | None = None
+
+    @property
+    def confidence(self) -> np.ndarray | None:
+        """(H, W) max softmax probability, or None."""
+        return super().confidence if self.max_probability is None else self.max_probability
+
+
 @runtime_checkable
 class Segmenter(Protocol):
     """Labels camera frames."""
@@ -70,3 +88,12 @@ def predict_batch(segmenter: Segmenter, frames: np.ndarray) -> list[Segmentation
     if batched is not None:
         return batched(frames)
     return [segmenter.predict(f) for f in frames]
+
+
+def start_episode(segmenter: Segmenter | None, seed: int | list[int]) -> None:
+    """Tells a segmenter that a new episode starts, on ``seed`` (the world seed, or a list of ints):
+    calls its optional ``start_episode(seed)`` (an error model restarts its random stream there; a
+    user's segmenter may clear a temporal filter); a segmenter without one keeps no episode state."""
+    hook = getattr(segmenter, "start_episode", None)
+    if hook is not None:
+        hook(seed)

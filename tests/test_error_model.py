@@ -114,7 +114,9 @@ def test_the_model_reproduces_its_fitted_confusion_on_held_out_frames(fitted):
 def test_errors_come_in_blobs_that_persist_and_the_stream_is_per_episode(fitted):
     model, _ = fitted
     blobs = model_stats(model, [[truth_frame()] * 6])
-    speckle = model_stats(ErrorModel(model.confusion, model.confidence, 0.0, 0.0, W, H), [[truth_frame()] * 6])
+    speckle = model_stats(
+        ErrorModel(model.confusion, model.confidence, 0.0, 0.0, W, H), [[truth_frame()] * 6]
+    )
     lag = compare(blobs, speckle)  # persistence: the blob model's and the independent model's
     assert lag["real"]["p_wrong_given_wrong_at_lag"][0] > 2 * lag["model"]["p_wrong_given_wrong_at_lag"][0]
     assert lag["real"]["p_wrong_given_wrong_next_frame"] > 2 * lag["model"]["p_wrong_given_wrong_next_frame"]

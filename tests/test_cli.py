@@ -212,6 +212,10 @@ def test_quick_bench_writes_every_measurement(tmp_path, capsys):
     assert row["labels_ms"] > 0 and 0 < row["rgb_ms"] <= row["rgb_depth_labels_ms"] * 1.5
     assert result["segmenter"]["predict_ms_median"] > 0
     assert result["segmenter"]["checkpoint"].endswith("default")
+    assert (
+        result["error_model"]["perception"] == "oracle+errors"
+        and result["error_model"]["predict_ms_median"] > 0
+    )
     for key in ("closed_loop", "closed_loop_default"):
         assert result[key]["steps"] == 30 and result[key]["steps_per_s_median"] > 0
     assert result["closed_loop_default"]["perception"] == "default"

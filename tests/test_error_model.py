@@ -70,7 +70,8 @@ def synthetic_stats(sigma: float, rho: float, episodes: int = 4, frames: int = 1
 @pytest.fixture(scope="module")
 def fitted() -> tuple[ErrorModel, ErrorStats]:
     stats = synthetic_stats(sigma=3.0, rho=0.9)
-    return fit_error_model(stats, {"perception": "synthetic"}), stats
+    source = {"perception": "synthetic", "rig": "ideal", "seeds": "0:4", "scenarios": ["synthetic"]}
+    return fit_error_model(stats, source), stats
 
 
 def test_the_fit_recovers_a_synthetic_segmenters_blob_size_and_persistence(fitted):
@@ -233,8 +234,12 @@ def test_fit_errors_cli_writes_a_checked_model_and_its_figure(tmp_path, capsys):
     assert model.fit["frames"] == 12 and model.source["rig"] == "zed2i" and model.source["seeds"] == "0:1"
     held = model.held_out
     assert held["frames"] == 12 and held["seeds"] == "5:6" and 0.5 < held["real"]["pixel_accuracy"] <= 1.0
-    assert set(held["counted_classes"]) <= set(held["class_row_total_variation"])
+    assert set(held["counted_classes"]) <= set(held["per_class"])
+    assert held["max_total_variation"] == max(
+        held["per_class"][c]["total_variation"] for c in held["counted_classes"]
+    )
     assert (tmp_path / "em" / "errors_confusion.png").stat().st_size > 1000
+    assert (tmp_path / "em" / "errors_frames.png").stat().st_size > 1000
     assert "held-out worlds 5:6" in capsys.readouterr().out
     bad = [
         (["--held-out", "0:1"], "overlaps"),
@@ -246,3 +251,30 @@ def test_fit_errors_cli_writes_a_checked_model_and_its_figure(tmp_path, capsys):
         assert main([*base, *extra]) == 2
         assert needle in capsys.readouterr().err
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_the_error_model_table_shows_its_held_out_check_and_catches_a_change(fitted, tmp_path):
+    from offroad_sim.eval.report.tables import update
+
+    model, stats = fitted
+    check = compare(stats, model_stats(model, [[truth_frame(s % 3) for s in range(6)] for _ in range(4)]))
+    check.update(seeds="90:92", tolerance_total_variation=0.05, passed=True)
+    path = save_error_model(model.with_held_out(check), tmp_path / "em.json")
+    page = tmp_path / "page.md"
+    page.write_text(
+        "<!-- results: em.json -->\n<!-- /results -->\n\n<!-- results: em.json table=summary -->\n<!-- /results -->\n"
+    )
+    update([page])
+    text = page.read_text()
+    assert "Error model [em.json](em.json) of `synthetic`" in text and "held-out seeds 90:92" in text
+    assert "| true class | pixels % | segmenter right % | model right % | total variation |" in text
+    sky = check["per_class"]["sky"]
+    assert f"| sky | {100 * sky['pixel_share']:.1f} | 100.0 | 100.0 | 0.000 |" in text
+    assert "| P(wrong \\| wrong 1 px away) |" in text
+    assert main(["tables", "--check", str(page)]) == 0
+    raw = json.loads(path.read_text())
+    raw["held_out"]["per_class"]["sky"]["total_variation"] = 0.5
+    path.write_text(json.dumps(raw))
+    assert main(["tables", "--check", str(page)]) == 1
+    page.write_text("<!-- results: em.json table=nope -->\n<!-- /results -->\n")
+    assert main(["tables", str(page)]) == 2

@@ -13,6 +13,7 @@ confusion matrices.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from offroad_sim.io import save_figure
 from offroad_sim.perception.runtime.error_model import (
     RHO_GRID,
     ErrorModel,
+    ErrorModelSegmenter,
     ErrorStats,
     compare,
     fit_error_model,
@@ -36,6 +38,7 @@ from offroad_sim.rollout import Stack, run_episode, run_jobs
 
 FIT_SCENARIOS = ("trail_easy", "trail_rough", "shadow_trail", "rock_on_trail")
 FIT_MAX_STEPS = 400  # steps of a fit episode [10 Hz]: 40 s of driving
+EXAMPLE_STEP = 120  # the held-out frame each scenario shows in the figure (12 s in)
 TOLERANCE_TV = 0.05  # the largest per-class total variation distance a model passes its check with
 
 
@@ -66,15 +69,16 @@ class FitConfig:
             raise InputError("--scenarios: at least one scenario")
 
 
-def _episode(job: dict[str, Any]) -> tuple[ErrorStats, list[np.ndarray] | None]:
-    """One oracle-pilot episode; the segmenter's mistakes on every frame, and the ground-truth
-    frames when ``keep_frames``."""
+def _episode(job: dict[str, Any]) -> tuple[ErrorStats, list[np.ndarray] | None, dict[str, np.ndarray] | None]:
+    """One oracle-pilot episode; the segmenter's mistakes on every frame and, when ``keep_frames``,
+    the ground-truth frames and the example frame (:data:`EXAMPLE_STEP`'s colour and labels)."""
     from offroad_sim.perception.runtime.resolve import make_segmenter
 
     current: dict[str, np.ndarray] = {}
     segmenter = make_segmenter(job["perception"], lambda: current["labels"])
     stats = ErrorStats()
     frames: list[np.ndarray] | None = [] if job["keep_frames"] else None
+    example: dict[str, np.ndarray] = {}
 
     def on_step(view) -> None:
         labels = current["labels"] = view.obs["labels"][..., 0]
@@ -83,10 +87,13 @@ def _episode(job: dict[str, Any]) -> tuple[ErrorStats, list[np.ndarray] | None]:
         stats.add(labels, seg.labels, np.ones(labels.shape, np.float32) if conf is None else conf)
         if frames is not None:
             frames.append(labels.copy())
+            if len(frames) - 1 <= EXAMPLE_STEP:  # the example step, or the last frame before it
+                example.update(step=np.array(len(frames) - 1), rgb=view.obs["rgb"].copy(), truth=frames[-1],
+                               segmenter=seg.labels)  # fmt: skip
 
     run_episode(job["scenario"], job["seed"], Stack("pilot_oracle", rig=job["rig"]), max_steps=job["max_steps"],
                 progress=False, on_step=on_step)  # fmt: skip
-    return stats, frames
+    return stats, frames, (example or None) if frames is not None else None
 
 
 def _record(cfg: FitConfig, seeds: tuple[int, int], keep_frames: bool, desc: str):
@@ -97,9 +104,9 @@ def _record(cfg: FitConfig, seeds: tuple[int, int], keep_frames: bool, desc: str
     for i, result in run_jobs(_episode, jobs, workers=cfg.workers, desc=desc):
         results[i] = result
     stats = ErrorStats()
-    for s, _ in results:
+    for s, _, _ in results:
         stats.merge(s)
-    return stats, [f for _, f in results], [s for s, _ in results]
+    return stats, [f for _, f, _ in results], [s for s, _, _ in results], [e for _, _, e in results]
 
 
 def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
@@ -107,7 +114,7 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
     figure (``<out stem>_confusion.png``)."""
     from tqdm import tqdm
 
-    stats, _, _ = _record(cfg, cfg.seeds, False, "fit episodes")
+    stats, _, _, _ = _record(cfg, cfg.seeds, False, "fit episodes")
     source = {
         "perception": cfg.perception,
         "rig": cfg.rig,
@@ -116,13 +123,14 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
         "max_steps": cfg.max_steps,
         "driver": "pilot_oracle",
         "offroad_sim": __version__,
+        "measured": datetime.now(timezone.utc).strftime("%Y-%m-%d"),
         "command": cfg.command,
     }
     with tqdm(
         total=len(spatial_candidates()) + len(RHO_GRID), desc="fit sigma, rho", disable=not progress
     ) as bar:
         model = fit_error_model(stats, source, progress=bar.update)
-    real, frames, episodes = _record(cfg, cfg.held_out, True, "held-out episodes")
+    real, frames, episodes, examples = _record(cfg, cfg.held_out, True, "held-out episodes")
     modelled = [model_stats(model, [f], seed=i) for i, f in enumerate(frames)]
     merged = ErrorStats()
     for m in modelled:
@@ -139,7 +147,46 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     save_error_model(model, cfg.out)
     plot_check(real, merged, cfg.out.with_name(cfg.out.stem + "_confusion.png"))
+    shown = [(cfg.scenarios[i], i, examples[i]) for i in range(len(cfg.scenarios)) if examples[i] is not None]
+    rows = []
+    for name, i, ex in shown:  # the model along the same episode, on the same stream as the check
+        step = int(ex["step"])
+        rows.append((name, ex, model_labels(model, frames[i][: step + 1], seed=[i, 0])[-1]))
+    plot_frames(rows, cfg.out.with_name(cfg.out.stem + "_frames.png"))
     return model
+
+
+def model_labels(model: ErrorModel, frames: list[np.ndarray], seed) -> list[np.ndarray]:
+    """The model's labels of an episode's ground-truth frames, in order, on stream ``seed``."""
+    seg = ErrorModelSegmenter(model)
+    seg.start_episode(seed)
+    return [seg.predict_truth(t).labels for t in frames]
+
+
+def plot_frames(rows, path: Path) -> Path:
+    """One held-out frame per scenario: the sensed colour, the ground truth, the segmenter's labels
+    and the error model's on the same frame (its stream run along the episode up to it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from offroad_sim.classes import colorize
+
+    fig, axes = plt.subplots(len(rows), 4, figsize=(10, 2.6 * len(rows)), squeeze=False)
+    for r, (name, ex, modelled) in enumerate(rows):
+        images = (ex["rgb"], colorize(ex["truth"]), colorize(ex["segmenter"]), colorize(modelled))
+        titles = ("sensed colour", "ground truth", "segmenter", "error model")
+        for c, (img, title) in enumerate(zip(images, titles, strict=True)):
+            ax = axes[r, c]
+            ax.imshow(img, interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(title, fontsize=9)
+        axes[r, 0].set_ylabel(f"{name}\nstep {int(ex['step'])}", fontsize=8)
+    fig.tight_layout()
+    return save_figure(path, fig)
 
 
 def error_rate(stats: ErrorStats) -> float:

@@ -39,6 +39,11 @@ from the option ``kind=`` (one of :data:`KINDS`; a kind the content does not fit
   mIoU and the median share of path pixels above 99.7 % confidence, in percent) or ``classes`` (test
   IoU per class in percent, one column per preset).
 
+* ``error_model``: an error model file of ``offroad-sim fit-errors`` (``format:
+  offroad-sim-error-model``), its check on held-out worlds. Option ``table=``: ``classes`` (default;
+  per true class its share of the pixels, the share the segmenter and the model label right, and the
+  total variation distance of their confusion rows) or ``summary`` (pixel accuracy, mIoU, confident
+  pixels, the persistence of errors and the per-episode error rate, segmenter against model).
 * ``pilot_variants``: one or more ``.jsonl`` files of ``tools/tune_pilot.py`` (one episode a line:
   ``scenario``, ``seed``, ``v``, ``km``, ``pb``, ``just``, ``coll``), the paths separated by commas:
   one row per variant, in the order they first appear, with its trail_rough phantom brakes and km
@@ -70,7 +75,7 @@ from offroad_sim.io import atomic_write
 BLOCK = re.compile(r"(<!-- results: (?P<src>\S+)(?P<opts>[^>]*?)-->\n)(?P<body>.*?)(<!-- /results -->)", re.S)
 ALL = "all scenarios"
 KINDS = ("driving", "seg_scenarios", "seg_classes", "suite", "closed_loop_study", "stereo_study",
-         "attention_study", "augmentation_study", "pilot_variants")  # fmt: skip
+         "attention_study", "augmentation_study", "pilot_variants", "error_model")  # fmt: skip
 VARIANT_KEYS = {"scenario", "seed", "v", "km", "pb", "just", "coll"}  # of a tools/tune_pilot.py episode line
 
 
@@ -141,6 +146,7 @@ OPTIONS = {
     "attention_study": (),
     "augmentation_study": ("table",),
     "pilot_variants": (),
+    "error_model": ("table",),
 }
 # Row and column labels of a closed-loop study table; an offline ``iou_<class>`` is "<class> IoU".
 OFFLINE_LABELS = {"miou": "mIoU", "pixel_accuracy": "pixel accuracy", "ece": "ECE",
@@ -187,6 +193,8 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
     kind = None
     if _variant_episodes(data) is not None:
         kind = "pilot_variants"
+    elif isinstance(data, dict) and data.get("format") == "offroad-sim-error-model":
+        kind = "error_model"
     elif isinstance(data, list) or (isinstance(data, dict) and "suite" in data and "summary" in data):
         parts = data if isinstance(data, list) else [data]
         if parts and all(isinstance(d, dict) and "suite" in d and "summary" in d for d in parts):
@@ -217,7 +225,8 @@ def source_kind(data: Any, source: str, where: str, wanted: str | None = None) -
             "suite results (suite, summary; several separated by commas), a closed-loop study.json "
             "(study: closed_loop, correlations), a stereo study's stereo.json (bins, sgbm_subpixel_px), an "
             "attention_study.json (budget, models), an augmentation_study.json (budget, presets), "
-            "tools/tune_pilot.py episode lines (.jsonl: scenario, seed, v, km, pb, just, coll)"
+            "tools/tune_pilot.py episode lines (.jsonl: scenario, seed, v, km, pb, just, coll), an error "
+            "model (format: offroad-sim-error-model)"
         )
     if wanted is not None and wanted != kind:
         raise InputError(f"{where}: kind={wanted} but {source} holds a {kind} record")
@@ -691,10 +700,65 @@ def render_variants(data: Any, options: dict[str, str], source: str, where: str 
     return "\n".join([line, "", *_table(head, table)]) + "\n"
 
 
+ERROR_MODEL_TABLES = ("classes", "summary")
+
+
+def render_error_model(
+    doc: dict[str, Any], options: dict[str, str], source: str, where: str = "table"
+) -> str:
+    """The Markdown of an error model's held-out check: provenance line, blank line, the ``table=``
+    of :data:`ERROR_MODEL_TABLES`, newline.
+
+    Raises:
+        InputError: a ``table=`` not in :data:`ERROR_MODEL_TABLES`, or a model without a check.
+    """
+    table = options.get("table", "classes")
+    if table not in ERROR_MODEL_TABLES:
+        raise InputError(
+            f"{where}: table: {table!r} is not allowed for {source}; allowed: {', '.join(ERROR_MODEL_TABLES)}"
+        )
+    held, src, fit = doc.get("held_out"), doc["source"], doc["fit"]
+    if not held:
+        raise InputError(f"{where}: {source} has no held_out check (fit it with offroad-sim fit-errors)")
+    line = (f"Error model [{Path(source).name}]({source}) of `{src['perception']}` under rig `{src['rig']}`: "
+            f"fitted on {fit['frames']:,} frames of world seeds {src['seeds']} "
+            f"({', '.join(src['scenarios'])}), checked on {held['frames']:,} frames of held-out seeds "
+            f"{held['seeds']}; segmenter and model on the same ground-truth frames")  # fmt: skip
+    when = [f"measured {src['measured']}"] if src.get("measured") else ["date not recorded"]
+    line = "; ".join([line, *when, f"offroad-sim {src.get('offroad_sim', '(version not recorded)')}"]) + "."
+    if table == "classes":
+        head = ["true class", "pixels %", "segmenter right %", "model right %", "total variation"]
+        rows = []
+        for name, c in held["per_class"].items():
+            counted = name in held["counted_classes"]
+            rows.append([name if counted else f"{name} (rare, not counted)", _pct(c["pixel_share"]),
+                         _pct(c["real_right"]), _pct(c["model_right"]), _f(c["total_variation"], 3)])  # fmt: skip
+        rows.append([f"**largest counted** (tolerance {held['tolerance_total_variation']})", "", "", "",
+                     f"**{_f(held['max_total_variation'], 3)}**"])  # fmt: skip
+    else:
+        real, model = held["real"], held["model"]
+        head = ["", "segmenter", "error model"]
+        rows = [["pixel accuracy %", _pct(real["pixel_accuracy"], 2), _pct(model["pixel_accuracy"], 2)],
+                ["mIoU %", _pct(real["miou"]), _pct(model["miou"])],
+                ["pixels at confidence >= 0.95 %", _pct(real["share_confidence_ge_0_95"]),
+                 _pct(model["share_confidence_ge_0_95"])]]  # fmt: skip
+        for lag, r, m in zip(fit["spatial_lags_px"], real["p_wrong_given_wrong_at_lag"],
+                             model["p_wrong_given_wrong_at_lag"], strict=True):  # fmt: skip
+            rows.append([f"P(wrong \\| wrong {lag} px away)", _f(r), _f(m)])
+        rows.append(["P(wrong \\| wrong in the previous frame)", _f(real["p_wrong_given_wrong_next_frame"]),
+                     _f(model["p_wrong_given_wrong_next_frame"])])  # fmt: skip
+        ep = held.get("episode_pixel_error")
+        if ep:
+            rows.append([f"pixels wrong per episode %, median (p10-p90, {ep['real']['episodes']} episodes)",
+                         *(f"{_pct(e['median'], 2)} ({_pct(e['p10'], 2)}-{_pct(e['p90'], 2)})"
+                           for e in (ep["real"], ep["model"]))])  # fmt: skip
+    return "\n".join([line, "", *_table(head, rows)]) + "\n"
+
+
 RENDERERS = {"driving": render, "seg_scenarios": render_scenarios, "seg_classes": render_classes,
              "suite": render_suite, "closed_loop_study": render_study, "stereo_study": render_stereo,
              "attention_study": render_attention, "augmentation_study": render_augmentation,
-             "pilot_variants": render_variants}  # fmt: skip
+             "pilot_variants": render_variants, "error_model": render_error_model}  # fmt: skip
 
 
 def render_block(data: Any, options: dict[str, str], source: str, where: str = "table") -> str:

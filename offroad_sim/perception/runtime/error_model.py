@@ -532,17 +532,22 @@ def confusion_rows(confusion: np.ndarray) -> np.ndarray:
 
 def compare(real: ErrorStats, modelled: ErrorStats, min_share: float = 0.01) -> dict[str, Any]:
     """How close the modelled segmentation of some frames comes to the real one on the same frames:
-    per true class, its share of the pixels and the total variation distance of the two confusion
-    rows (half the L1 distance: the share of the class's pixels that would have to change label);
-    the largest distance over the classes with at least ``min_share`` of the pixels (rarer ones are
-    listed, not counted: a few worlds' puddles are no rate); the pixel accuracy, mIoU, the share of
-    pixels at confidence >= 0.95, and the persistence statistics of both."""
+    per true class (``per_class``), its share of the pixels, the share labelled right by each, and
+    the total variation distance of the two confusion rows (half the L1 distance: the share of the
+    class's pixels that would have to change label); the largest distance over the classes with at
+    least ``min_share`` of the pixels (rarer ones are listed, not counted: a few worlds' puddles are
+    no rate); the pixel accuracy, mIoU, the share of pixels at confidence >= 0.95, and the
+    persistence statistics of both."""
     names = list(CLASS_NAMES)
     rc, mc = real.confusion.sum(axis=0), modelled.confusion.sum(axis=0)
     rr, mr = confusion_rows(rc), confusion_rows(mc)
     share = rc.sum(axis=1) / max(rc.sum(), 1)
-    tv = {names[c]: float(0.5 * np.abs(rr[c] - mr[c]).sum()) for c in range(NUM_CLASSES) if share[c] > 0}
-    counted = [names[c] for c in range(NUM_CLASSES) if share[c] >= min_share]
+    per_class = {
+        names[c]: {"pixel_share": float(share[c]), "real_right": float(rr[c, c]), "model_right": float(mr[c, c]),
+                   "total_variation": float(0.5 * np.abs(rr[c] - mr[c]).sum())}
+        for c in range(NUM_CLASSES) if share[c] > 0
+    }  # fmt: skip
+    counted = [n for n, v in per_class.items() if v["pixel_share"] >= min_share]
 
     def summary(s: ErrorStats) -> dict[str, float]:
         cm = s.confusion.sum(axis=0).astype(np.float64)
@@ -561,11 +566,10 @@ def compare(real: ErrorStats, modelled: ErrorStats, min_share: float = 0.01) -> 
 
     return {
         "frames": real.frames,
-        "class_pixel_share": {names[c]: float(share[c]) for c in range(NUM_CLASSES)},
-        "class_row_total_variation": tv,
+        "per_class": per_class,
         "min_share": min_share,
         "counted_classes": counted,
-        "max_total_variation": max((tv[n] for n in counted), default=math.nan),
+        "max_total_variation": max((per_class[n]["total_variation"] for n in counted), default=math.nan),
         "real": summary(real),
         "model": summary(modelled),
     }

@@ -3,6 +3,7 @@ training and driving on ``oracle+errors``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import cv2
@@ -170,6 +171,10 @@ def test_the_resolver_knows_error_models_and_the_cli_rejects_a_bad_one(fitted, t
     assert shipped.source["perception"] == "default" and shipped.held_out is not None
     ident = perception_identity(str(path))
     assert ident["kind"] == "error_model" and len(ident["sha256"]) == 16
+    rechecked = save_error_model(model.with_held_out({"frames": 1}), tmp_path / "rechecked.json")
+    assert perception_identity(str(rechecked)) == ident  # a new check is the same perception
+    other = save_error_model(dataclasses.replace(model, rho=0.5), tmp_path / "other.json")
+    assert perception_identity(str(other)) != ident
     with pytest.raises(InputError, match="not found"):
         check_perception(str(tmp_path / "missing.json"))
     (tmp_path / "bad.json").write_text(json.dumps({"format": "offroad-sim-error-model", "version": 9}))

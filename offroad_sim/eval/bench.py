@@ -390,7 +390,7 @@ def policy_training_env_steps_per_s(
     import tempfile
 
     from offroad_sim.envs.segmentation_obs import ObservationSpec
-    from offroad_sim.learn.train import TrainConfig, make_vec_env, new_model
+    from offroad_sim.learn.train import TrainConfig, learner_threads, make_vec_env, new_model
     from offroad_sim.perception.runtime.load import RUNTIME_ENV
 
     with tempfile.TemporaryDirectory() as tmp, _env_var(RUNTIME_ENV, runtime or "auto"):
@@ -401,10 +401,11 @@ def policy_training_env_steps_per_s(
             model = new_model(cfg, venv)
             model.tensorboard_log = None
             model.set_logger(_silent_logger())
-            model.learn(model.n_steps * cfg.n_envs)  # warm-up: worker start, first worlds, first update
-            t0 = time.perf_counter()
-            model.learn(timesteps, reset_num_timesteps=False)
-            wall = time.perf_counter() - t0
+            with learner_threads():  # as train-policy's RL phase
+                model.learn(model.n_steps * cfg.n_envs)  # warm-up: worker start, first worlds, first update
+                t0 = time.perf_counter()
+                model.learn(timesteps, reset_num_timesteps=False)
+                wall = time.perf_counter() - t0
         finally:
             venv.close()
     return {"perception": perception, "batched": batched, "runtime": runtime or "auto", "timesteps": timesteps,

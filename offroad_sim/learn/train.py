@@ -67,6 +67,10 @@ PPO_CONFIG = {"n_steps": 512, "batch_size": 256, "n_epochs": 4, "learning_rate":
               "gae_lambda": 0.95, "clip_range": 0.1, "ent_coef": 0.0, "max_grad_norm": 0.5}  # fmt: skip
 SAC_CONFIG = {"buffer_size": 50_000, "batch_size": 256, "learning_rate": 3e-4, "learning_starts": 1_000,
               "train_freq": 4, "gradient_steps": 1}  # fmt: skip
+# torch threads of the learner during RL: the env workers have the cores, and more threads spin against
+# them (2 cores, 2 workers, another job running: 7 env steps/s with torch's default 2 against 30-70
+# with 1, 2026-12-24)
+LEARNER_THREADS = 1
 LOG_STD_INIT = -1.2  # PPO's initial action noise: std 0.3 of the [-1, 1] range
 
 
@@ -136,6 +140,17 @@ class TrainConfig:
         check_brake_deadband(self.brake_deadband, "--brake-deadband")
         if self.n_envs < 1:
             raise InputError(f"--n-envs: expected a whole number >= 1, got {self.n_envs!r}")
+
+
+@contextlib.contextmanager
+def learner_threads(n: int = LEARNER_THREADS):
+    """torch's intra-op threads in this process (the learner) set to ``n`` while RL runs."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _cpu_s() -> float:
@@ -476,15 +491,16 @@ def train_policy(cfg: TrainConfig) -> dict[str, Any]:
             elif cfg.bc_episodes:  # resumed after imitation, before the first RL checkpoint
                 model.set_parameters(str(cfg.out / "bc" / MODEL_FILE), device="cpu")
         warmup = min(cfg.critic_warmup_steps, cfg.timesteps) - int(model.num_timesteps)
-        if warmup > 0 and cfg.algo == "ppo":  # the value head learns the (shaped) returns first
-            with frozen_actor(model):
-                model.learn(warmup, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,
-                            tb_log_name=cfg.algo)  # fmt: skip
-        remaining = max(0, cfg.timesteps - int(model.num_timesteps))
-        if remaining:
-            anchor = CloningAnchor(cfg, model) if cfg.bc_anchor_batches and cfg.algo == "ppo" else None
-            model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps, anchor), reset_num_timesteps=False,
-                        tb_log_name=cfg.algo)  # fmt: skip
+        with learner_threads():
+            if warmup > 0 and cfg.algo == "ppo":  # the value head learns the (shaped) returns first
+                with frozen_actor(model):
+                    model.learn(warmup, callback=_callback(cfg, state, cfg.timesteps), reset_num_timesteps=False,
+                                tb_log_name=cfg.algo)  # fmt: skip
+            remaining = max(0, cfg.timesteps - int(model.num_timesteps))
+            if remaining:
+                anchor = CloningAnchor(cfg, model) if cfg.bc_anchor_batches and cfg.algo == "ppo" else None
+                model.learn(remaining, callback=_callback(cfg, state, cfg.timesteps, anchor),
+                            reset_num_timesteps=False, tb_log_name=cfg.algo)  # fmt: skip
         state.save(env_steps=int(model.num_timesteps))
     finally:
         venv.close()

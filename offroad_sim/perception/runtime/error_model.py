@@ -50,7 +50,10 @@ from offroad_sim.io import write_json
 from offroad_sim.perception.runtime.segmenter import RuntimeSegmentation
 
 FORMAT = "offroad-sim-error-model"
-ERROR_MODEL_FILE = "error_model.json"  # the shipped one, beside the default segmenter
+ERROR_MODEL_FILE = "error_model.json"
+# the fields that change the labels a model gives (its stack identity); source, fit and held_out do not
+DRIVING_FIELDS = ("format", "version", "classes", "bands", "confidence_edges", "width_px", "height_px",
+                  "sigma_px", "coarse_sigma_px", "coarse_weight", "rho", "confusion", "confidence")  # fmt: skip  # the shipped one, beside the default segmenter
 VERSION = 1
 BANDS = 8  # image row bands (top first)
 # max-softmax bins: fine near 1, where the pilot's confidence gate (0.95) and the paper's 99.7 % are

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 from collections.abc import Callable
 from importlib.util import find_spec
 from pathlib import Path
@@ -27,7 +28,12 @@ from typing import Any
 import numpy as np
 
 from offroad_sim.errors import InputError
-from offroad_sim.perception.runtime.error_model import ERROR_MODEL_FILE, ErrorModelSegmenter, load_error_model
+from offroad_sim.perception.runtime.error_model import (
+    DRIVING_FIELDS,
+    ERROR_MODEL_FILE,
+    ErrorModelSegmenter,
+    load_error_model,
+)
 from offroad_sim.perception.runtime.external import (
     MODEL_SUFFIXES,
     EntryPointSegmenter,
@@ -150,8 +156,8 @@ def perception_identity(perception: str, config: str | None = None) -> dict[str,
         InputError: a bad value or config.
     """
     kind = perception_kind(perception)
-    if kind == "error_model":
-        return {"kind": kind, "sha256": file_digest(error_model_path(perception))}
+    if kind == "error_model":  # what drives: the tables and fields, not the fit's record
+        return {"kind": kind, "sha256": error_model_digest(error_model_path(perception))}
     if kind not in ("file", "entry_point"):
         return None
     if kind == "file":
@@ -167,6 +173,20 @@ def file_digest(path: str | Path) -> str:
     """SHA-256 (16 hex digits) of a file, cached per version of it (path, mtime, size)."""
     stat = Path(path).stat()
     return _digest(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+def error_model_digest(path: str | Path) -> str:
+    """SHA-256 (16 hex digits) of what an error model file drives with (:data:`DRIVING_FIELDS`):
+    a file whose fit or held-out record is rewritten keeps its digest."""
+    stat = Path(path).stat()
+    return _model_digest(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _model_digest(path: str, _mtime_ns: int, _size: int) -> str:
+    raw = json.loads(Path(path).read_text())
+    fields = {k: raw.get(k) for k in DRIVING_FIELDS}
+    return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def module_digest(entry_point: str) -> str | None:

@@ -271,7 +271,7 @@ def test_the_error_model_table_shows_its_held_out_check_and_catches_a_change(fit
     )
     update([page])
     text = page.read_text()
-    assert "Error model [em.json](em.json) of `synthetic`" in text and "held-out seeds 90:92" in text
+    assert "Error model `em.json` of `synthetic`" in text and "held-out seeds 90:92" in text
     assert "| true class | pixels % | segmenter right % | model right % | total variation |" in text
     sky = check["per_class"]["sky"]
     assert f"| sky | {100 * sky['pixel_share']:.1f} | 100.0 | 100.0 | 0.000 |" in text

@@ -720,7 +720,8 @@ def render_error_model(
     held, src, fit = doc.get("held_out"), doc["source"], doc["fit"]
     if not held:
         raise InputError(f"{where}: {source} has no held_out check (fit it with offroad-sim fit-errors)")
-    line = (f"Error model [{Path(source).name}]({source}) of `{src['perception']}` under rig `{src['rig']}`: "
+    # the file is named, not linked: a model beside the segmenter lies outside the docs' tree
+    line = (f"Error model `{Path(source).name}` of `{src['perception']}` under rig `{src['rig']}`: "
             f"fitted on {fit['frames']:,} frames of world seeds {src['seeds']} "
             f"({', '.join(src['scenarios'])}), checked on {held['frames']:,} frames of held-out seeds "
             f"{held['seeds']}; segmenter and model on the same ground-truth frames")  # fmt: skip

@@ -35,7 +35,7 @@ import dataclasses
 import functools
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -277,7 +277,9 @@ class ErrorModelSegmenter:
 
     reads_truth = True
 
-    def __init__(self, model: ErrorModel, truth=None, name: str = "errors") -> None:
+    def __init__(
+        self, model: ErrorModel, truth: Callable[[], np.ndarray] | None = None, name: str = "errors"
+    ) -> None:
         self.model, self._truth, self.name = model, truth, name
         order = np.empty((BANDS, NUM_CLASSES, NUM_CLASSES), np.int64)
         cum = np.empty((BANDS, NUM_CLASSES, NUM_CLASSES), np.float32)

@@ -165,7 +165,7 @@ def _options(text: str, where: str) -> dict[str, str]:
                 f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
                 "scenarios=, all=no|only, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
                 "classes=, columns= (seg_classes); offline=, closed= (closed_loop_study); scenario= (stereo_study); "
-                "table=presets|classes (augmentation_study)"
+                "table=presets|classes (augmentation_study); table=classes|summary (error_model)"
             )
         out[key] = value
     return out

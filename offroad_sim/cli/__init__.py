@@ -571,6 +571,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="only the frame cost of trail_long against trail_easy and against a 150 m trail_long",
     )
+    p.add_argument(
+        "--training",
+        action="store_true",
+        help="only train-policy's env steps/s on each perception (oracle, oracle+errors, the segmenter) "
+        "and the per-frame cost of the segmenter and of its error model",
+    )
     p.set_defaults(func=_cmd_bench)
     return parser
 

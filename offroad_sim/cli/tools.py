@@ -45,6 +45,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             )
         )
         return 0
+    if args.training:
+        result = bench.training_costs(args.scenario, repeats=args.repeats)
+        if args.out:
+            write_json(args.out, result)
+        print(json.dumps(result["summary"], indent=2))
+        return 0
     if args.long_world:
         result = bench.long_world_costs()
         write_json(args.out, result)

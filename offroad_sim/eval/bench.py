@@ -425,6 +425,63 @@ def _env_var(name: str, value: str):
             os.environ[name] = old
 
 
+# train-policy's PPO on each perception (policy_training_env_steps_per_s's keywords); oracle_errors is
+# train-policy's default way (in each worker), the one the 150 steps/s target is for
+TRAINING_RUNS = {
+    "oracle": {"perception": "oracle"},
+    "oracle_errors": {"perception": "oracle+errors", "batched": False},
+    "oracle_errors_batched": {"perception": "oracle+errors"},
+    "default_per_env": {"perception": "default", "batched": False},
+    "default_batched_onnx": {"perception": "default", "runtime": "onnx"},
+    "default_batched_torch": {"perception": "default", "runtime": "torch"},
+}
+
+
+def frame_costs(frame, repeats: int = 30) -> dict[str, Any]:
+    """Median ms of one 128 px ``frame`` (a rendered :class:`Frame` with colour and labels) through
+    the shipped segmenter and through its error model (on the frame's ground truth)."""
+    from offroad_sim.perception.runtime.load import load_segmenter
+    from offroad_sim.perception.runtime.resolve import make_segmenter
+
+    segmenter = load_segmenter("default")
+    errors = make_segmenter("oracle+errors", lambda: frame.labels)
+    return {
+        "segmenter": {"checkpoint": str(segmenter.path), "runtime": getattr(segmenter, "runtime", "torch"),
+                      "frame_px": frame.rgb.shape[1], "threads": torch.get_num_threads(),
+                      "predict_ms_median": _median_ms(lambda: segmenter.predict(frame.rgb), repeats)},
+        "error_model": {"perception": "oracle+errors", "frame_px": frame.rgb.shape[1],
+                        "predict_ms_median": _median_ms(lambda: errors.predict(frame.rgb), repeats)},
+    }  # fmt: skip
+
+
+def training_rates(timesteps: int = 2048) -> dict[str, dict]:
+    """:func:`policy_training_env_steps_per_s` of every :data:`TRAINING_RUNS` entry, one after the other."""
+    return {name: policy_training_env_steps_per_s(timesteps=timesteps, **kw)
+            for name, kw in tqdm(TRAINING_RUNS.items(), desc="train-policy runs", unit="run", leave=False)}  # fmt: skip
+
+
+def training_costs(
+    scenario: str = "trail_easy", seed: int = 0, repeats: int = 30, timesteps: int = 4096
+) -> dict:
+    """``offroad-sim bench --training``: the per-frame costs of :func:`frame_costs` on the
+    benchmark's view (``scenario`` world ``seed``, 20 m along the trail) and :func:`training_rates`."""
+    world = generate_world(scenario, seed)
+    sim = Simulation(world, camera_spec_for(world, 128, 128))
+    try:
+        sim.reset(Pose2(*world.trail.point_at(20.0)))
+        frame = sim.render_front(depth=False)
+    finally:
+        sim.close()
+    out = {"config": {"scenario": scenario, "seed": seed, "repeats": repeats, "timesteps": timesteps,
+                      "machine": platform.machine(), "cpus": os.cpu_count()},
+           **frame_costs(frame, repeats), "policy_training": training_rates(timesteps)}  # fmt: skip
+    out["summary"] = {f"train_policy_{k}_env_steps_per_s": round(v["env_steps_per_s"], 1)
+                      for k, v in out["policy_training"].items()}  # fmt: skip
+    out["summary"]["segmenter_default_128px_ms"] = round(out["segmenter"]["predict_ms_median"], 2)
+    out["summary"]["error_model_128px_ms"] = round(out["error_model"]["predict_ms_median"], 2)
+    return out
+
+
 # --------------------------------------------------------------------------- the benchmark
 
 
@@ -467,7 +524,7 @@ def run_benchmark(
         sim.close()
 
     rows = []
-    frame = None  # the 128 px baked-shadow view, segmented below
+    frame = None  # the 128 px baked-shadow view (colour and labels), segmented below
     jobs = [(s, sh) for sh in shadows for s in sizes]
     for size, mode in tqdm(jobs, desc="render configurations", unit="cfg", leave=False):
         sim = Simulation(world, camera_spec_for(world, size, size), shadows=mode)
@@ -477,7 +534,7 @@ def run_benchmark(
             labels = _median_ms(lambda sim=sim: sim.render_front(rgb=False), repeats)
             full = _median_ms(lambda sim=sim: sim.render_front(), repeats)
             if (size, mode) == (128, "baked"):
-                frame = sim.render_front(depth=False, labels=False).rgb
+                frame = sim.render_front(depth=False)
         finally:
             sim.close()
         rows.append(
@@ -490,14 +547,7 @@ def run_benchmark(
             }
         )
 
-    from offroad_sim.perception.runtime.load import load_segmenter
-    from offroad_sim.perception.runtime.resolve import make_segmenter
-
-    segmenter = load_segmenter("default")
-    segment_ms = _median_ms(lambda: segmenter.predict(frame), repeats)
-    errors = make_segmenter("oracle+errors", lambda: truth)
-    truth = segmenter.predict(frame).labels  # a realistic scene's classes
-    errors_ms = _median_ms(lambda: errors.predict(frame), repeats)
+    frames = frame_costs(frame, repeats)
 
     env_labels = env_steps_per_s("labels", 64, steps=60 if quick else 300)
     env_dict = env_steps_per_s("dict", 128, steps=60 if quick else 300)
@@ -511,13 +561,7 @@ def run_benchmark(
         long_world = long_world_costs()
         ppo = ppo_env_steps_per_s()
         ppo_fresh = ppo_env_steps_per_s(world_seeds=None)
-        policy_training = {
-            "oracle": policy_training_env_steps_per_s("oracle"),
-            "oracle_errors": policy_training_env_steps_per_s("oracle+errors"),
-            "default_batched_onnx": policy_training_env_steps_per_s("default", runtime="onnx"),
-            "default_batched_torch": policy_training_env_steps_per_s("default", runtime="torch"),
-            "default_per_env": policy_training_env_steps_per_s("default", batched=False),
-        }
+        policy_training = training_rates()
 
     key = next((r for r in rows if r["size_px"] == 128 and r["shadows"] == "baked"), rows[0])
     carracing = reference["carracing_v3_steps_per_s"]
@@ -527,8 +571,8 @@ def run_benchmark(
         "env_dict_128px_steps_per_s": round(env_dict["steps_per_s_median"], 1),
         "closed_loop_oracle_128px_steps_per_s": round(loop["steps_per_s_median"], 1),
         "closed_loop_default_128px_steps_per_s": round(loop_default["steps_per_s_median"], 1),
-        "segmenter_default_128px_ms": round(segment_ms, 2),
-        "error_model_128px_ms": round(errors_ms, 2),
+        "segmenter_default_128px_ms": round(frames["segmenter"]["predict_ms_median"], 2),
+        "error_model_128px_ms": round(frames["error_model"]["predict_ms_median"], 2),
         "rgb_depth_labels_128px_ms": round(key["rgb_depth_labels_ms"], 2),
         "labels_128px_ms": round(key["labels_ms"], 2),
         "physics_steps_per_s": round(physics_sps, 1),
@@ -572,14 +616,7 @@ def run_benchmark(
         "reference": reference,
         "physics": {"steps_per_s": physics_sps, "realtime_factor": physics_sps * 0.005},
         "render": rows,
-        "segmenter": {
-            "checkpoint": str(segmenter.path),
-            "runtime": getattr(segmenter, "runtime", "torch"),
-            "frame_px": 128,
-            "threads": torch.get_num_threads(),
-            "predict_ms_median": segment_ms,
-        },
-        "error_model": {"perception": "oracle+errors", "frame_px": 128, "predict_ms_median": errors_ms},
+        **frames,
         "env_labels_64px": env_labels,
         "env_dict_128px": env_dict,
         "closed_loop": loop,

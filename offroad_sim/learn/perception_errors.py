@@ -26,12 +26,11 @@ from offroad_sim.io import save_figure
 from offroad_sim.perception.runtime.error_model import (
     RHO_GRID,
     ErrorModel,
-    ErrorModelSegmenter,
     ErrorStats,
     compare,
     fit_error_model,
-    model_stats,
     save_error_model,
+    segment_episode,
     spatial_candidates,
 )
 from offroad_sim.rollout import Stack, run_episode, run_jobs
@@ -87,25 +86,23 @@ def _episode(job: dict[str, Any]) -> tuple[ErrorStats, list[np.ndarray] | None, 
         stats.add(labels, seg.labels, np.ones(labels.shape, np.float32) if conf is None else conf)
         if frames is not None:
             frames.append(labels.copy())
-            if len(frames) - 1 <= EXAMPLE_STEP:  # the example step, or the last frame before it
+            if job["example"] and len(frames) - 1 <= EXAMPLE_STEP:  # the example step, or the last before it
                 example.update(step=np.array(len(frames) - 1), rgb=view.obs["rgb"].copy(), truth=frames[-1],
                                segmenter=seg.labels)  # fmt: skip
 
     run_episode(job["scenario"], job["seed"], Stack("pilot_oracle", rig=job["rig"]), max_steps=job["max_steps"],
                 progress=False, on_step=on_step)  # fmt: skip
-    return stats, frames, (example or None) if frames is not None else None
+    return stats, frames, example or None
 
 
 def _record(cfg: FitConfig, seeds: tuple[int, int], keep_frames: bool, desc: str):
     jobs = [{"perception": cfg.perception, "rig": cfg.rig, "scenario": s, "seed": seed,
-             "max_steps": cfg.max_steps, "keep_frames": keep_frames}
+             "max_steps": cfg.max_steps, "keep_frames": keep_frames, "example": keep_frames and seed == seeds[0]}
             for seed in range(*seeds) for s in cfg.scenarios]  # fmt: skip
     results: list[Any] = [None] * len(jobs)
     for i, result in run_jobs(_episode, jobs, workers=cfg.workers, desc=desc):
         results[i] = result
-    stats = ErrorStats()
-    for s, _, _ in results:
-        stats.merge(s)
+    stats = ErrorStats.combined(s for s, _, _ in results)
     return stats, [f for _, f, _ in results], [s for s, _, _ in results], [e for _, _, e in results]
 
 
@@ -131,10 +128,15 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
     ) as bar:
         model = fit_error_model(stats, source, progress=bar.update)
     real, frames, episodes, examples = _record(cfg, cfg.held_out, True, "held-out episodes")
-    modelled = [model_stats(model, [f], seed=i) for i, f in enumerate(frames)]
-    merged = ErrorStats()
-    for m in modelled:
-        merged.merge(m)
+    modelled, rows = [], []  # each episode's statistics under the model; the example frames
+    for i, (truth, example) in enumerate(zip(frames, examples, strict=True)):
+        stats = ErrorStats()
+        for t, seg in enumerate(segment_episode(model, truth, [i, 0])):
+            stats.add(truth[t], seg.labels, seg.confidence)
+            if example is not None and t == int(example["step"]):
+                rows.append((cfg.scenarios[i % len(cfg.scenarios)], example, seg.labels))
+        modelled.append(stats)
+    merged = ErrorStats.combined(modelled)
     check = compare(real, merged)
     check["episode_pixel_error"] = {
         "real": spread([error_rate(e) for e in episodes]),
@@ -147,20 +149,8 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     save_error_model(model, cfg.out)
     plot_check(real, merged, cfg.out.with_name(cfg.out.stem + "_confusion.png"))
-    shown = [(cfg.scenarios[i], i, examples[i]) for i in range(len(cfg.scenarios)) if examples[i] is not None]
-    rows = []
-    for name, i, ex in shown:  # the model along the same episode, on the same stream as the check
-        step = int(ex["step"])
-        rows.append((name, ex, model_labels(model, frames[i][: step + 1], seed=[i, 0])[-1]))
     plot_frames(rows, cfg.out.with_name(cfg.out.stem + "_frames.png"))
     return model
-
-
-def model_labels(model: ErrorModel, frames: list[np.ndarray], seed) -> list[np.ndarray]:
-    """The model's labels of an episode's ground-truth frames, in order, on stream ``seed``."""
-    seg = ErrorModelSegmenter(model)
-    seg.start_episode(seed)
-    return [seg.predict_truth(t).labels for t in frames]
 
 
 def plot_frames(rows, path: Path) -> Path:

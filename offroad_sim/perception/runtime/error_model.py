@@ -35,7 +35,7 @@ import dataclasses
 import functools
 import json
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -250,6 +250,7 @@ class _Field:
         self.parts = [
             (_Scale(height, width, model.sigma_px * scale, model.rho, rng), 1.0 - model.coarse_weight)
         ]
+        self.shape = (height, width)
         if model.coarse_weight > 0:
             self.parts.append(
                 (_Scale(height, width, model.coarse_sigma_px * scale, model.rho, rng), model.coarse_weight)
@@ -298,7 +299,6 @@ class ErrorModelSegmenter:
         self._conf_cum = ccum.reshape(-1, bins)
         self._conf_p = model.confidence.astype(np.float32).reshape(-1)
         self._field: _Field | None = None
-        self._shape: tuple[int, int] | None = None
         self.start_episode(0)
 
     def start_episode(self, seed: int | Sequence[int]) -> None:
@@ -317,12 +317,9 @@ class ErrorModelSegmenter:
 
     def predict_truth(self, labels: np.ndarray) -> RuntimeSegmentation:
         """The modelled segmentation of a frame with ground-truth ``labels`` (H, W) class ids."""
-        h, w = labels.shape
-        if self._field is None or self._shape != (h, w):
-            self._field = _Field(h, w, self.model, self._rng)
-            self._shape = (h, w)
-        z = self._field.next()
-        u = ndtr(z).astype(np.float32)
+        if self._field is None or self._field.shape != labels.shape:
+            self._field = _Field(*labels.shape, self.model, self._rng)
+        u = ndtr(self._field.next())  # float32 in, float32 out
         return self.apply(labels, u[0], u[1])
 
     def apply(self, labels: np.ndarray, u_class: np.ndarray, u_conf: np.ndarray) -> RuntimeSegmentation:
@@ -369,6 +366,14 @@ class ErrorStats:
 
     def new_episode(self) -> None:
         self._prev = None
+
+    @classmethod
+    def combined(cls, parts: Iterable[ErrorStats]) -> ErrorStats:
+        """One statistics object of several (episodes')."""
+        out = cls()
+        for part in parts:
+            out.merge(part)
+        return out
 
     def merge(self, other: ErrorStats) -> None:
         """Adds the counts and kept frames of ``other`` (another episode's)."""
@@ -580,15 +585,20 @@ def compare(real: ErrorStats, modelled: ErrorStats, min_share: float = 0.01) -> 
     }
 
 
+def segment_episode(model: ErrorModel, frames: Iterable[np.ndarray], seed) -> Iterator[RuntimeSegmentation]:
+    """The model's segmentations of one episode's ground-truth frames, in order, on stream ``seed``."""
+    seg = ErrorModelSegmenter(model)
+    seg.start_episode(seed)
+    for truth in frames:
+        yield seg.predict_truth(truth)
+
+
 def model_stats(model: ErrorModel, episodes: Iterable[Sequence[np.ndarray]], seed: int = 0) -> ErrorStats:
     """The statistics of ``model`` applied to episodes of ground-truth frames (each a sequence of
     (H, W) label maps), episode ``i`` on seed ``[seed, i]``."""
     stats = ErrorStats()
-    seg = ErrorModelSegmenter(model)
     for i, frames in enumerate(episodes):
-        seg.start_episode([seed, i])
         stats.new_episode()
-        for truth in frames:
-            s = seg.predict_truth(truth)
+        for truth, s in zip(frames, segment_episode(model, frames, [seed, i]), strict=True):
             stats.add(truth, s.labels, s.confidence)
     return stats

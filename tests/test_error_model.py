@@ -248,6 +248,7 @@ def test_fit_errors_cli_writes_a_checked_model_and_its_figure(tmp_path, capsys):
     assert "held-out worlds 5:6" in capsys.readouterr().out
     bad = [
         (["--held-out", "0:1"], "overlaps"),
+        (["--held-out", "9:3"], "--held-out: expected 0 <= A < B"),
         (["--out", str(tmp_path / "x.yaml")], ".json"),
         (["--perception", "nope.onnx"], "not found"),
         (["--rig", "nosuchrig"], "nosuchrig"),

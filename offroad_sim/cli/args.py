@@ -7,13 +7,13 @@ import argparse
 from offroad_sim.errors import InputError
 
 
-def _seed_range(text: str) -> range:
+def _seed_range(text: str, flag: str = "--seeds") -> range:
     try:
         a, b = (int(v) for v in text.split(":"))
     except ValueError:
-        raise InputError(f"--seeds: expected A:B (A inclusive, B exclusive), got {text!r}") from None
+        raise InputError(f"{flag}: expected A:B (A inclusive, B exclusive), got {text!r}") from None
     if not 0 <= a < b:
-        raise InputError(f"--seeds: expected 0 <= A < B, got {text!r}")
+        raise InputError(f"{flag}: expected 0 <= A < B, got {text!r}")
     return range(a, b)
 
 

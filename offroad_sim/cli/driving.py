@@ -162,7 +162,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from offroad_sim.learn.train import TrainConfig, train_policy
     from offroad_sim.perception.runtime.resolve import check_perception
 
-    seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds)
+    seeds, evals = _seed_range(args.seeds), _seed_range(args.eval_seeds, "--eval-seeds")
     from offroad_sim.learn.mix import ScenarioMix
     from offroad_sim.sensors import load_rig
 

@@ -100,11 +100,7 @@ def _cmd_fit_errors(args: argparse.Namespace) -> int:
 
     check_perception(args.perception)
     load_rig(args.rig)
-    seeds = _seed_range(args.seeds)
-    try:
-        held = _seed_range(args.held_out)
-    except InputError as exc:
-        raise InputError(str(exc).replace("--seeds", "--held-out")) from None
+    seeds, held = _seed_range(args.seeds), _seed_range(args.held_out, "--held-out")
     scenarios = tuple(s for s in args.scenarios.split(",") if s)
     cfg = FitConfig(out=Path(args.out), perception=args.perception, rig=args.rig, scenarios=scenarios,
                     seeds=(seeds.start, seeds.stop), held_out=(held.start, held.stop), max_steps=args.max_steps,

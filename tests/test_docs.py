@@ -176,7 +176,7 @@ def test_the_per_class_segmentation_table_of_an_eval_seg_metrics_json(tmp_path):
     [
         (" colour=red", r"results option 'colour=red'; allowed: kind= \(driving, seg_scenarios, seg_classes, suite, "
                         r"closed_loop_study, stereo_study, attention_study, augmentation_study, pilot_variants, "
-                        r"error_model\).*table=classes\|summary \(error_model\)"),
+                        r"error_model\).*table=classes\|summary\|distance \(error_model\)"),
         (" stacks=default", r"stacks= does not apply to a seg_scenarios table; allowed: kind=, scenarios=, "
                             r"classes=, columns="),
         (" classes=sky,mud", r"classes: 'mud' is not in rec.json; it has sky, puddle"),

@@ -16,10 +16,13 @@ from offroad_sim.envs import ENV_ID
 from offroad_sim.errors import InputError
 from offroad_sim.perception.runtime.error_model import (
     BANDS,
+    CELLS_V1,
+    Cells,
     ErrorModel,
     ErrorModelError,
     ErrorModelSegmenter,
     ErrorStats,
+    boundary_fields,
     compare,
     confusion_rows,
     fit_error_model,
@@ -78,10 +81,10 @@ def fitted() -> tuple[ErrorModel, ErrorStats]:
 def test_the_fit_recovers_a_synthetic_segmenters_blob_size_and_persistence(fitted):
     model, stats = fitted
     assert model.sigma_px == 3.0 and model.rho == 0.9
-    rows = confusion_rows(stats.confusion.sum(axis=0))
+    rows = confusion_rows(stats.class_confusion())
     assert 0.08 < rows[1, 3] < 0.3  # P(z > 1) = 0.16 of the synthetic field, on few frames
-    # the fitted table, weighted by each band's pixels, is the measured confusion
-    table = sum(model.confusion[r] * stats.confusion[r].sum(axis=1, keepdims=True) for r in range(BANDS))
+    # the fitted table, weighted by each (band, distance) cell's pixels, is the measured confusion
+    table = (model.confusion * stats.confusion.sum(axis=-1, keepdims=True)).sum(axis=(0, 1, 2))
     np.testing.assert_allclose(confusion_rows(table)[[0, 1, 3, 6]], rows[[0, 1, 3, 6]], atol=0.01)
     # measured and modelled persistence of errors, 1 px apart and one frame apart
     lag = model.fit["p_wrong_given_wrong_at_lag"]
@@ -98,10 +101,9 @@ def test_the_model_reproduces_its_fitted_confusion_on_held_out_frames(fitted):
     model, _ = fitted
     frames = [[truth_frame((e + s) % 5) for s in range(2)] for e in range(80)]
     sampled = model_stats(model, frames, seed=99)
-    expected = np.zeros((8, 8))
-    for r in range(BANDS):  # the fitted rows, weighted by each band's share of the held-out pixels
-        expected += model.confusion[r] * sampled.confusion[r].sum(axis=1, keepdims=True)
-    want, got = confusion_rows(expected), confusion_rows(sampled.confusion.sum(axis=0))
+    # the fitted rows, weighted by each (band, distance) cell's share of the held-out pixels
+    expected = (model.confusion * sampled.confusion.sum(axis=-1, keepdims=True)).sum(axis=(0, 1, 2))
+    want, got = confusion_rows(expected), confusion_rows(sampled.class_confusion())
     for c in (0, 1, 3, 6):
         assert 0.5 * np.abs(want[c] - got[c]).sum() < 0.02, c
     # the confidence is drawn from the fitted bins: right pixels near 0.99, wrong ones near 0.7
@@ -113,11 +115,77 @@ def test_the_model_reproduces_its_fitted_confusion_on_held_out_frames(fitted):
     assert np.median(s.confidence[right]) > 0.98 and np.median(s.confidence[~right]) < 0.8
 
 
+def boundary_stats(cells: Cells, episodes: int = 4, frames: int = 6, first: int = 0):
+    """A synthetic segmenter that errs only on class boundaries, as a network does: a trail pixel
+    beside the rock (class 6) takes the rock's class where its field is above 0 (half of them), one
+    beside grass takes grass where the field is above 1 (a sixth)."""
+    stats = ErrorStats(keep_every=2, cells=cells)
+    for ep in range(first, first + episodes):
+        stats.new_episode()
+        rng = np.random.default_rng(ep)
+        for i in range(frames):
+            t = truth_frame((ep + i) % 5)
+            z = cv2.GaussianBlur(rng.standard_normal((H, W)).astype(np.float32), (0, 0), 1.0)
+            z /= z.std()
+            distance, across = boundary_fields(t)
+            rim = (distance == 0) & (t == 1)
+            p = t.copy()
+            p[rim & (across == 6) & (z > 0)] = 6
+            p[rim & (across == 3) & (z > 1)] = 3
+            stats.add(t, p, np.where(p == t, 0.99, 0.6).astype(np.float32))
+    return stats
+
+
+def rim_errors(model: ErrorModel, frames) -> dict[str, float]:
+    """On ``frames``, the share of trail pixels beside grass that ``model`` labels as the rock, and
+    of trail pixels 4 px or more inside the trail it labels wrong."""
+    beside_grass = inside = n_beside = n_inside = 0
+    seg = ErrorModelSegmenter(model)
+    for i, t in enumerate(frames):
+        seg.start_episode([3, i])
+        p = seg.predict_truth(t).labels
+        distance, across = boundary_fields(t)
+        g = (t == 1) & (distance <= 1) & (across == 3)
+        deep = (t == 1) & (distance >= 4)
+        beside_grass += int((p[g] == 6).sum())
+        inside += int((p[deep] != 1).sum())
+        n_beside, n_inside = n_beside + int(g.sum()), n_inside + int(deep.sum())
+    return {"rock_beside_grass": beside_grass / n_beside, "wrong_inside": inside / n_inside}
+
+
+def test_errors_on_class_boundaries_stay_on_them_and_take_the_neighbours_class():
+    """Fitted with distance and neighbour cells, the model puts a boundary-only segmenter's errors
+    on boundaries (held-out frames: the share wrong in each distance bin within 0.05 of the
+    segmenter's) and takes a rim pixel for the class across it: no rock labels on the trail's
+    edge with grass. Without neighbour cells the rock's bleed spreads to every trail edge; with
+    neither, errors spread into the trail's interior."""
+    from offroad_sim.perception.runtime.error_model import EDGE_PX
+
+    model = fit_error_model(boundary_stats(Cells()))
+    held = boundary_stats(Cells(), episodes=20, first=10)
+    frames = [f for _, f in held.kept]  # 60 frames, each on its own stream
+    rows = compare(held, model_stats(model, [[f] for f in frames], seed=3))["by_distance"]
+    assert rows[0]["real_wrong"] > 0.05
+    for row in rows:
+        assert abs(row["real_wrong"] - row["model_wrong"]) < 0.05, row
+    full = rim_errors(model, frames)
+    no_neighbours = rim_errors(fit_error_model(boundary_stats(Cells(EDGE_PX, False))), frames)
+    fine = boundary_stats(Cells())
+    for cells in (CELLS_V1, Cells(EDGE_PX, False)):  # recorded coarse, or recorded fine and summed
+        np.testing.assert_array_equal(fine.coarsened(cells).confusion, boundary_stats(cells).confusion)
+    flat = fit_error_model(boundary_stats(CELLS_V1))
+    assert flat.cells == CELLS_V1 and flat.confusion.shape[:3] == (BANDS, 1, 1)
+    banded = rim_errors(flat, frames)
+    assert full["rock_beside_grass"] < 0.01 < no_neighbours["rock_beside_grass"]
+    assert full["wrong_inside"] < 0.005 < banded["wrong_inside"]
+
+
 def test_errors_come_in_blobs_that_persist_and_the_stream_is_per_episode(fitted):
     model, _ = fitted
     blobs = model_stats(model, [[truth_frame()] * 6])
     speckle = model_stats(
-        ErrorModel(model.confusion, model.confidence, 0.0, 0.0, W, H), [[truth_frame()] * 6]
+        ErrorModel(model.confusion, model.confidence, 0.0, 0.0, W, H, cells=model.cells),
+        [[truth_frame()] * 6],
     )
     lag = compare(blobs, speckle)  # persistence: the blob model's and the independent model's
     assert lag["real"]["p_wrong_given_wrong_at_lag"][0] > 2 * lag["model"]["p_wrong_given_wrong_at_lag"][0]
@@ -150,6 +218,10 @@ def test_a_model_round_trips_and_bad_files_name_the_file_and_field(fitted, tmp_p
         ({**raw, "confusion": raw["confusion"][:2]}, "confusion"),
         ({**raw, "confusion": (np.asarray(raw["confusion"]) * 2).tolist()}, "confusion: every row"),
         ({**raw, "width_px": "64"}, "width_px"),
+        ({**raw, "version": 3}, "version"),
+        ({**raw, "edge_px": [3.5, 1.5, 7.5, 9.5]}, "edge_px"),
+        ({**raw, "edge_px": [0.5]}, "confusion"),  # 2 distance bins, the tables hold 5
+        ({**raw, "neighbour_classes": "yes"}, "neighbour_classes"),
     ]
     for i, (bad, field) in enumerate(cases):
         p = tmp_path / f"bad{i}.json"
@@ -157,6 +229,14 @@ def test_a_model_round_trips_and_bad_files_name_the_file_and_field(fitted, tmp_p
         with pytest.raises(ErrorModelError, match=field) as err:
             load_error_model(p)
         assert str(p) in str(err.value)
+    # a version-1 file (no distance bins) loads as one bin
+    v1 = {k: v for k, v in raw.items() if k not in ("edge_px", "neighbour_classes")}
+    v1.update(version=1, confusion=np.asarray(raw["confusion"])[:, -1, 1].tolist(),
+              confidence=np.asarray(raw["confidence"])[:, -1, 1].tolist())  # fmt: skip
+    (tmp_path / "v1.json").write_text(json.dumps(v1))
+    old = load_error_model(tmp_path / "v1.json")
+    assert old.cells == CELLS_V1 and old.confusion.shape == (BANDS, 1, 1, 8, 8)
+    np.testing.assert_allclose(old.confusion[:, 0, 0], model.confusion[:, -1, 1], atol=1e-6)
     (tmp_path / "text.json").write_text("{not json")
     with pytest.raises(ErrorModelError, match="not a JSON"):
         load_error_model(tmp_path / "text.json")
@@ -246,6 +326,13 @@ def test_fit_errors_cli_writes_a_checked_model_and_its_figure(tmp_path, capsys):
     assert (tmp_path / "em" / "errors_confusion.png").stat().st_size > 1000
     assert (tmp_path / "em" / "errors_frames.png").stat().st_size > 1000
     assert "held-out worlds 5:6" in capsys.readouterr().out
+    assert model.cells == Cells() and model.source["cells"] == "neighbour" and len(held["by_distance"]) == 5
+    # the same recording fitted into version 1's cells: the same frames, a coarser table
+    assert main([*base[:-1], str(tmp_path / "bands.json"), "--cells", "bands"]) == 0
+    bands = load_error_model(tmp_path / "bands.json")
+    assert bands.cells == CELLS_V1 and bands.fit["frames"] == 12
+    np.testing.assert_allclose(bands.confusion.sum(axis=-1), 1.0, atol=1e-9)
+    capsys.readouterr()
     bad = [
         (["--held-out", "0:1"], "overlaps"),
         (["--held-out", "9:3"], "--held-out: expected 0 <= A < B"),
@@ -284,3 +371,15 @@ def test_the_error_model_table_shows_its_held_out_check_and_catches_a_change(fit
     assert main(["tables", "--check", str(page)]) == 1
     page.write_text("<!-- results: em.json table=nope -->\n<!-- /results -->\n")
     assert main(["tables", str(page)]) == 2
+
+
+def test_boundary_fields_give_the_distance_and_the_class_across():
+    t = truth_frame()  # trail columns 20-43 below row 21, grass beside it, the rock at 40-47 x 28-35
+    distance, across = boundary_fields(t)
+    assert (distance[50, 19], across[50, 19]) == (0, 1)  # grass on the trail's edge: trail across
+    assert (distance[50, 20], across[50, 20]) == (0, 3)  # trail on its edge: grass across
+    assert (distance[56, 23], across[56, 23]) == (3, 3)  # 3 px inside the trail, nearest edge grass
+    assert (distance[44, 26], across[44, 26]) == (1, 6)  # beside the rock
+    uniform = np.full((8, 8), 2, np.uint8)
+    d, a = boundary_fields(uniform)
+    assert (d > 100).all() and (a == 2).all()

@@ -1,7 +1,7 @@
 # A policy trained on the error model against one trained on the segmenter's labels, both with the
 # recipe of policies/policy_default (60 demonstration episodes, 2 DAgger rounds, 8 cloning epochs,
 # 90,000 PPO steps, seeds 1000-1099, rig ideal) and today's segmenter: policies/policy_errors on
-# policies/default/error_model_ideal.json (the segmenter's errors on exact images), runs/policy_seg
+# policies/default/error_model_ideal_v1.json (the segmenter's errors on exact images), runs/policy_seg
 # on the segmenter itself (not shipped: copy the folder from the command in
 # docs/learned-driving.md first). The shipped policy_default (the same recipe on the segmenter that
 # shipped before, stage 3) beside them. Driven on the segmenter's predicted labels under the rig they
@@ -15,5 +15,5 @@ seeds: "29000:29030"
 stacks:
   - {name: policy_errors, policy: policies/policy_errors, perception: default, rig: ideal}
   - {name: policy_seg, policy: runs/policy_seg, perception: default, rig: ideal}
-  - {name: policy_errors_on_errors, policy: policies/policy_errors, perception: policies/default/error_model_ideal.json, rig: ideal}
+  - {name: policy_errors_on_errors, policy: policies/policy_errors, perception: policies/default/error_model_ideal_v1.json, rig: ideal}
   - {name: policy_default, policy: default, perception: default, rig: ideal}

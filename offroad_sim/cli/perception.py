@@ -104,7 +104,7 @@ def _cmd_fit_errors(args: argparse.Namespace) -> int:
     scenarios = tuple(s for s in args.scenarios.split(",") if s)
     cfg = FitConfig(out=Path(args.out), perception=args.perception, rig=args.rig, scenarios=scenarios,
                     seeds=(seeds.start, seeds.stop), held_out=(held.start, held.stop), max_steps=args.max_steps,
-                    workers=args.workers, command=" ".join(["offroad-sim", *sys.argv[1:]]))  # fmt: skip
+                    workers=args.workers, cells=args.cells, command=" ".join(["offroad-sim", *sys.argv[1:]]))  # fmt: skip
     model = fit_errors(cfg)
     check = model.held_out
     print(f"fitted on {model.fit['frames']} frames: sigma {model.sigma_px:g} px, rho {model.rho:g}")

@@ -24,6 +24,7 @@ from offroad_sim.classes import CLASS_NAMES
 from offroad_sim.errors import InputError
 from offroad_sim.io import save_figure
 from offroad_sim.perception.runtime.error_model import (
+    CELL_LAYOUTS,
     RHO_GRID,
     ErrorModel,
     ErrorStats,
@@ -53,6 +54,7 @@ class FitConfig:
     held_out: tuple[int, int] = (28100, 28103)
     max_steps: int = FIT_MAX_STEPS
     workers: int = 2
+    cells: str = "neighbour"  # a CELL_LAYOUTS name: the fitted model's cells
     command: str = ""
 
     def __post_init__(self) -> None:
@@ -66,6 +68,8 @@ class FitConfig:
             raise InputError(f"--held-out {c}:{d} overlaps the fit --seeds {a}:{b}")
         if not self.scenarios:
             raise InputError("--scenarios: at least one scenario")
+        if self.cells not in CELL_LAYOUTS:
+            raise InputError(f"--cells: {self.cells!r} is not allowed; allowed: {', '.join(CELL_LAYOUTS)}")
 
 
 def _episode(job: dict[str, Any]) -> tuple[ErrorStats, list[np.ndarray] | None, dict[str, np.ndarray] | None]:
@@ -119,6 +123,7 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
         "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
         "max_steps": cfg.max_steps,
         "driver": "pilot_oracle",
+        "cells": cfg.cells,
         "offroad_sim": __version__,
         "measured": datetime.now(timezone.utc).strftime("%Y-%m-%d"),
         "command": cfg.command,
@@ -126,7 +131,7 @@ def fit_errors(cfg: FitConfig, progress: bool = True) -> ErrorModel:
     with tqdm(
         total=len(spatial_candidates()) + len(RHO_GRID), desc="fit sigma, rho", disable=not progress
     ) as bar:
-        model = fit_error_model(stats, source, progress=bar.update)
+        model = fit_error_model(stats.coarsened(CELL_LAYOUTS[cfg.cells]), source, progress=bar.update)
     real, frames, episodes, examples = _record(cfg, cfg.held_out, True, "held-out episodes")
     modelled, rows = [], []  # each episode's statistics under the model; the example frames
     for i, (truth, example) in enumerate(zip(frames, examples, strict=True)):
@@ -181,7 +186,7 @@ def plot_frames(rows, path: Path) -> Path:
 
 def error_rate(stats: ErrorStats) -> float:
     """The share of an episode's pixels labelled wrong."""
-    cm = stats.confusion.sum(axis=0)
+    cm = stats.class_confusion()
     return float(1.0 - np.trace(cm) / max(cm.sum(), 1))
 
 
@@ -204,7 +209,7 @@ def plot_check(real: ErrorStats, modelled: ErrorStats, path: Path) -> Path:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
     for ax, (title, s) in zip(axes, (("segmenter", real), ("error model", modelled)), strict=True):
-        cm = confusion_rows(s.confusion.sum(axis=0))
+        cm = confusion_rows(s.class_confusion())
         ax.imshow(cm, vmin=0, vmax=1, cmap="Blues")
         for i in range(cm.shape[0]):
             for j in range(cm.shape[1]):

@@ -165,7 +165,7 @@ def _options(text: str, where: str) -> dict[str, str]:
                 f"{where}: results option {part!r}; allowed: kind= ({', '.join(KINDS)}), stacks=, "
                 "scenarios=, all=no|only, columns= (driving); scenarios=, classes=, columns= (seg_scenarios); "
                 "classes=, columns= (seg_classes); offline=, closed= (closed_loop_study); scenario= (stereo_study); "
-                "table=presets|classes (augmentation_study); table=classes|summary (error_model)"
+                "table=presets|classes (augmentation_study); table=classes|summary|distance (error_model)"
             )
         out[key] = value
     return out
@@ -700,7 +700,7 @@ def render_variants(data: Any, options: dict[str, str], source: str, where: str 
     return "\n".join([line, "", *_table(head, table)]) + "\n"
 
 
-ERROR_MODEL_TABLES = ("classes", "summary")
+ERROR_MODEL_TABLES = ("classes", "summary", "distance")
 
 
 def render_error_model(
@@ -710,7 +710,8 @@ def render_error_model(
     of :data:`ERROR_MODEL_TABLES`, newline.
 
     Raises:
-        InputError: a ``table=`` not in :data:`ERROR_MODEL_TABLES`, or a model without a check.
+        InputError: a ``table=`` not in :data:`ERROR_MODEL_TABLES`, a model without a check, or
+            ``table=distance`` of a check without the distance bins (a version-1 file, offroad-sim 0.2.2).
     """
     table = options.get("table", "classes")
     if table not in ERROR_MODEL_TABLES:
@@ -736,6 +737,19 @@ def render_error_model(
                          _pct(c["real_right"]), _pct(c["model_right"]), _f(c["total_variation"], 3)])  # fmt: skip
         rows.append([f"**largest counted** (tolerance {held['tolerance_total_variation']})", "", "", "",
                      f"**{_f(held['max_total_variation'], 3)}**"])  # fmt: skip
+    elif table == "distance":
+        if not held.get("by_distance"):
+            raise InputError(
+                f"{where}: {source}: its check has no distance bins (a version-1 file, fitted by offroad-sim 0.2.2)"
+            )
+        head = ["distance to a class boundary", "pixels %", "wrong %: segmenter", "wrong %: model",
+                "false obstacle %: segmenter", "false obstacle %: model"]  # fmt: skip
+        rows = []
+        for b in held["by_distance"]:
+            lo, hi = b["px"]
+            span = f"{lo}+ px" if hi is None else (f"{lo} px" if lo == hi else f"{lo}-{hi} px")
+            rows.append([span, _pct(b["pixel_share"]), _pct(b["real_wrong"], 2), _pct(b["model_wrong"], 2),
+                         _pct(b["real_false_obstacle"], 3), _pct(b["model_false_obstacle"], 3)])  # fmt: skip
     else:
         real, model = held["real"], held["model"]
         head = ["", "segmenter", "error model"]
@@ -743,6 +757,11 @@ def render_error_model(
                 ["mIoU %", _pct(real["miou"]), _pct(model["miou"])],
                 ["pixels at confidence >= 0.95 %", _pct(real["share_confidence_ge_0_95"]),
                  _pct(model["share_confidence_ge_0_95"])]]  # fmt: skip
+        for key, what in (("false_obstacle_share", ""), ("false_obstacle_share_beside_obstacle", ": beside an obstacle"),
+                          ("false_obstacle_share_elsewhere", ": elsewhere")):  # fmt: skip
+            if key in real:
+                rows.append([f"pixels not of an obstacle labelled one{what} %", _pct(real[key], 3),
+                             _pct(model[key], 3)])  # fmt: skip
         for lag, r, m in zip(fit["spatial_lags_px"], real["p_wrong_given_wrong_at_lag"],
                              model["p_wrong_given_wrong_at_lag"], strict=True):  # fmt: skip
             rows.append([f"P(wrong \\| wrong {lag} px away)", _f(r), _f(m)])

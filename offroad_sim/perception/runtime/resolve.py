@@ -176,8 +176,8 @@ def file_digest(path: str | Path) -> str:
 
 
 def error_model_digest(path: str | Path) -> str:
-    """SHA-256 (16 hex digits) of what an error model file drives with (:data:`DRIVING_FIELDS`):
-    a file whose fit or held-out record is rewritten keeps its digest."""
+    """SHA-256 (16 hex digits) of what an error model file drives with (the :data:`DRIVING_FIELDS`
+    it has): a file whose fit or held-out record is rewritten keeps its digest."""
     stat = Path(path).stat()
     return _model_digest(str(path), stat.st_mtime_ns, stat.st_size)
 
@@ -185,7 +185,7 @@ def error_model_digest(path: str | Path) -> str:
 @functools.lru_cache(maxsize=16)
 def _model_digest(path: str, _mtime_ns: int, _size: int) -> str:
     raw = json.loads(Path(path).read_text())
-    fields = {k: raw.get(k) for k in DRIVING_FIELDS}
+    fields = {k: raw[k] for k in DRIVING_FIELDS if k in raw}  # a version-1 file has no edge_px
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
 
 

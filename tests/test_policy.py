@@ -411,3 +411,31 @@ def test_a_campaign_drives_a_policy_with_the_shield_and_records_its_columns(tmp_
     row = read_run(tmp_path / "run")[0].to_pylist()[0]
     assert row["policy"] == str(folder) and row["shield"] is True and row["shield_brakes"] == 0
     assert row["steps"] == 8
+
+
+def test_recurrent_ppo_trains_resumes_and_carries_its_state_through_an_episode(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train-policy", "--algo", "recurrent_ppo", "--perception", "oracle", "--mix", "trail_easy=1,rock_on_trail=1",
+            "--reward", "shaped", "--seeds", "0:4", "--eval-seeds", "10:11", "--timesteps", "256", "--n-envs", "2",
+            "--eval-every", "0", "--checkpoint-every", "128", "--size-px", "16", "--frames", "1",
+            "--workers", "1", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["algorithm"] == "recurrent_ppo" and meta["hyperparameters"]["n_steps"] == 512
+    assert main([*[a if a != "256" else "512" for a in args], "--resume"]) == 0
+    policy = load_policy(out)
+    assert policy.recurrent and json.loads((out / "policy.json").read_text())["training"]["env_steps"] >= 512
+    # the same observation twice: the state it carries changes the second action; reset restores it
+    obs = {k: np.zeros(v.shape, v.dtype) for k, v in policy.spec.space().spaces.items()}
+    first, second = policy.act(obs), policy.act(obs)
+    policy.reset()
+    np.testing.assert_array_equal(policy.act(obs), first)
+    assert not np.array_equal(first, second)
+    stack = Stack("r", "oracle", camera_px=PX, policy=str(out))
+    from offroad_sim.rollout import run_episode
+
+    runs = [run_episode("trail_easy", 3, stack, max_steps=30, progress=False) for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].trajectory, runs[1].trajectory)
+    # cloning needs single-step targets: a recurrent run refuses it, naming the flags
+    assert main([*args[:-1], str(tmp_path / "bc"), "--bc-episodes", "1"]) == 2
+    assert "--bc-episodes 0" in capsys.readouterr().err

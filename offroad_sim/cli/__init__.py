@@ -323,6 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--held-out", default="28100:28103", help="check world seeds A:B (per scenario)")
     p.add_argument("--max-steps", type=_positive_int, default=400, help="steps of an episode (10 Hz)")
     p.add_argument("--workers", type=_positive_int, default=2)
+    p.add_argument(
+        "--cells",
+        choices=("neighbour", "distance", "bands"),
+        default="neighbour",
+        help="the model's table cells beside row band and class: boundary distance and the class across "
+        "it (default), distance only, or neither (version 1's)",
+    )
     p.add_argument("--out", required=True, help="the error model file (.json); its figure goes beside it")
     p.set_defaults(func=_cmd_fit_errors)
 
@@ -397,7 +404,12 @@ def build_parser() -> argparse.ArgumentParser:
         "train-policy",
         help="train a driving policy on segmentation observations: behaviour cloning from the pilot, then PPO/SAC",
     )
-    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    p.add_argument(
+        "--algo",
+        choices=("ppo", "recurrent_ppo", "sac"),
+        default="ppo",
+        help="recurrent_ppo: sb3-contrib's RecurrentPPO (an LSTM; RL alone, no --bc-episodes)",
+    )
     _add_perception_arguments(p, "default", "the labels the policy sees")
     p.add_argument(
         "--scenarios", default="trail_easy,trail_rough", help="comma-separated, equal weights (see --mix)"

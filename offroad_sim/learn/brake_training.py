@@ -94,6 +94,7 @@ class BrakeRecorder:
         hw = check_dict_space(env.observation_space, "train-brake")
         start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.builder = PolicyObservation(self.policy.spec, hw)
+        self.policy.reset()
         self.inputs = BrakeInputs(hw)
         if self.head is not None:
             self.head.reset()

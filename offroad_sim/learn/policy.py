@@ -42,7 +42,8 @@ from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 MODEL_FILE = POLICY_MODEL_FILE
 META_FILE = "policy.json"
-ALGORITHMS = ("ppo", "sac")
+ALGORITHMS = ("ppo", "recurrent_ppo", "sac")
+RECURRENT = ("recurrent_ppo",)  # algorithms whose policy carries a state (an LSTM) through an episode
 POLICY_FORMAT = 1
 
 
@@ -113,19 +114,36 @@ class LoadedPolicy:
 
     def __post_init__(self) -> None:
         self.deadband = brake_deadband(self.meta, self.name)  # [-]: see apply_brake_deadband
+        self.recurrent = hasattr(self.model.policy, "lstm_actor")  # sb3-contrib's RecurrentPPO
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: a recurrent policy's state starts afresh (drivers call it at each reset)."""
+        self._state: Any = None
+        self._start = np.ones((1,), bool)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The deterministic action for one observation, clipped to [-1, 1], through the policy's
-        brake deadband (:func:`apply_brake_deadband`)."""
-        action, _ = self.model.predict(obs, deterministic=True)
+        brake deadband (:func:`apply_brake_deadband`); a recurrent policy carries its state to the
+        next call."""
+        if self.recurrent:
+            action, self._state = self.model.predict(obs, state=self._state, episode_start=self._start,
+                                                     deterministic=True)  # fmt: skip
+            self._start = np.zeros((1,), bool)
+        else:
+            action, _ = self.model.predict(obs, deterministic=True)
         action = np.clip(np.asarray(action, np.float32).reshape(2), -1.0, 1.0)
         return apply_brake_deadband(action, self.deadband)
 
 
 def algorithm_class(name: str):
-    """The SB3 class of ``ppo`` or ``sac``."""
+    """The SB3 class of ``ppo``, ``sac`` or ``recurrent_ppo`` (sb3-contrib's RecurrentPPO)."""
     from stable_baselines3 import PPO, SAC
 
+    if name == "recurrent_ppo":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
     return {"ppo": PPO, "sac": SAC}[name]
 
 
@@ -309,6 +327,7 @@ class PolicyDriver:
     def reset(self, env: gym.Env) -> None:
         frame_hw = check_dict_space(env.observation_space, "--policy")
         self.builder = PolicyObservation(self.policy.spec, frame_hw)
+        self.policy.reset()
         start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.head_inputs = None
         if self.policy.brake_head is not None:

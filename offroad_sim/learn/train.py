@@ -53,6 +53,7 @@ from offroad_sim.learn.policy import (
     ALGORITHMS,
     MODEL_FILE,
     POLICY_FORMAT,
+    RECURRENT,
     BrakeDeadband,
     algorithm_class,
     check_brake_deadband,
@@ -125,6 +126,9 @@ class TrainConfig:
                 raise InputError(f"--{name.replace('_', '-')}: expected a number > 0, got {v!r}")
         if self.algo not in ALGORITHMS:
             raise InputError(f"--algo: {self.algo!r} is not allowed; allowed: {', '.join(ALGORITHMS)}")
+        if self.algo in RECURRENT and (self.bc_episodes or self.critic_warmup_steps):
+            raise InputError(f"--algo {self.algo}: trains by RL alone (--bc-episodes 0, --critic-warmup-steps 0): "
+                             "behaviour cloning here fits single steps, not a recurrent state")  # fmt: skip
         a, b = self.seeds
         c, d = self.eval_seeds
         if max(a, c) < min(b, d):
@@ -197,12 +201,18 @@ def make_vec_env(cfg: TrainConfig, batched: bool = True):
     return VecSegmentation(venv, cfg.perception, cfg.spec, cfg.perception_config) if batched else venv
 
 
+def hyperparameters(algo: str) -> dict[str, Any]:
+    """The run's SB3 hyperparameters: RecurrentPPO takes PPO's (its LSTM at sb3-contrib's defaults,
+    one 256-unit layer for the actor and one for the critic)."""
+    return dict(SAC_CONFIG) if algo == "sac" else dict(PPO_CONFIG)
+
+
 def new_model(cfg: TrainConfig, venv):
     cls = algorithm_class(cfg.algo)
-    kwargs = dict(PPO_CONFIG) if cfg.algo == "ppo" else dict(SAC_CONFIG)
-    extra = {"log_std_init": LOG_STD_INIT} if cfg.algo == "ppo" else {}
-    return cls("MultiInputPolicy", venv, policy_kwargs=policy_kwargs(**extra), seed=cfg.seed, verbose=0,
-               device="cpu", tensorboard_log=str(cfg.out / "tb"), **kwargs)  # fmt: skip
+    extra = {} if cfg.algo == "sac" else {"log_std_init": LOG_STD_INIT}
+    policy = "MultiInputLstmPolicy" if cfg.algo in RECURRENT else "MultiInputPolicy"
+    return cls(policy, venv, policy_kwargs=policy_kwargs(**extra), seed=cfg.seed, verbose=0,
+               device="cpu", tensorboard_log=str(cfg.out / "tb"), **hyperparameters(cfg.algo))  # fmt: skip
 
 
 def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: dict | None = None) -> dict:
@@ -221,7 +231,7 @@ def policy_meta(cfg: TrainConfig, state: dict[str, Any], stage: str, metrics: di
         "rig": cfg.rig,
         "train_seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}",
         "eval_seeds": f"{cfg.eval_seeds[0]}:{cfg.eval_seeds[1]}",
-        "hyperparameters": PPO_CONFIG if cfg.algo == "ppo" else SAC_CONFIG,
+        "hyperparameters": hyperparameters(cfg.algo),
         "bc_brake_weight": cfg.bc_brake_weight,
         "bc_anchor_batches": cfg.bc_anchor_batches,
         "bc_coast": cfg.bc_coast,

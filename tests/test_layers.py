@@ -36,6 +36,7 @@ LAZY_HEAVY = {"ray", "stable_baselines3", "sb3_contrib"}
 LAZY_HEAVY_IMPORTS = {
     ("offroad_sim.rollout.pool", "ray"),
     ("offroad_sim.learn.policy", "stable_baselines3"),
+    ("offroad_sim.learn.policy", "sb3_contrib"),  # RecurrentPPO, only for --algo recurrent_ppo
     ("offroad_sim.learn.train", "stable_baselines3"),
     ("offroad_sim.eval.bench", "stable_baselines3"),
 }

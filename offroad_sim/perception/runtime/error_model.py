@@ -56,7 +56,7 @@ from offroad_sim.io import atomic_write, jsonable
 from offroad_sim.perception.runtime.segmenter import RuntimeSegmentation
 
 FORMAT = "offroad-sim-error-model"
-ERROR_MODEL_FILE = "error_model.json"
+ERROR_MODEL_FILE = "error_model.json"  # the shipped one, beside the default segmenter
 # the fields that change the labels a model gives (its stack identity); source, fit and held_out do not
 DRIVING_FIELDS = ("format", "version", "classes", "bands", "confidence_edges", "width_px", "height_px",
                   "sigma_px", "coarse_sigma_px", "coarse_weight", "rho", "edge_px", "neighbour_classes", "confusion",
@@ -113,7 +113,7 @@ class Cells:
         distances times ``scale`` (the fitted width over this frame's)."""
         labels = labels.astype(np.int64, copy=False)
         _, d_bins, n_bins = self.lead
-        cell = _bands(labels.shape).astype(np.int64) * d_bins
+        cell = _bands(labels.shape) * d_bins
         if d_bins == n_bins == 1:
             return cell * NUM_CLASSES + labels
         distance, neighbour = boundary_fields(labels)
@@ -411,7 +411,7 @@ class ErrorModelSegmenter:
         self, model: ErrorModel, truth: Callable[[], np.ndarray] | None = None, name: str = "errors"
     ) -> None:
         self.model, self._truth, self.name = model, truth, name
-        confusion = model.confusion.reshape(-1, NUM_CLASSES, NUM_CLASSES)  # (band, distance) cells
+        confusion = model.confusion.reshape(-1, NUM_CLASSES, NUM_CLASSES)  # one table per cell
         order = np.empty(confusion.shape, np.int64)
         cum = np.empty(confusion.shape, np.float32)
         for r in range(len(confusion)):
@@ -458,7 +458,7 @@ class ErrorModelSegmenter:
         cum = np.take(self._cum, idx, axis=0)  # (H, W, C)
         slot = np.minimum((u_class[..., None] >= cum).sum(axis=-1, dtype=np.int64), NUM_CLASSES - 1)
         pred = np.take(self._order, idx * NUM_CLASSES + slot)
-        row = idx * 2 + (slot > 0)  # (band, distance, class, wrong)
+        row = idx * 2 + (slot > 0)  # (cell, class, wrong)
         ccum = np.take(self._conf_cum, row, axis=0)  # (H, W, B)
         bins = len(CONFIDENCE_EDGES) - 1
         b = np.minimum((u_conf[..., None] >= ccum).sum(axis=-1, dtype=np.int64), bins - 1)

@@ -10,16 +10,19 @@ import numpy as np
 import pytest
 import torch
 
+from offroad_sim.classes import SKY
 from offroad_sim.cli import main
 from offroad_sim.envs.segmentation_obs import ObservationSpec
 from offroad_sim.errors import InputError
 from offroad_sim.learn.brake_head import (
     FRAMES,
-    LAYOUTS,
+    GRID_CHANNELS,
     BrakeHead,
     BrakeHeadConfig,
     BrakeInputs,
     BrakeNet,
+    GridBrakeNet,
+    GridInputs,
     crop_box,
     load_net,
     save_net,
@@ -28,6 +31,7 @@ from offroad_sim.learn.brake_training import BrakeFrames, fit
 from offroad_sim.learn.policy import META_FILE, PolicyDriver, PolicyError, load_policy
 from offroad_sim.perception.runtime.segmenter import Segmentation
 from offroad_sim.rollout import run_driver
+from offroad_sim.vehicle import CORRIDOR
 from tests.test_policy import constant_policy, dict_env
 
 
@@ -144,7 +148,7 @@ def test_layout_2_reads_every_pixel_and_layout_1_every_second_one(tmp_path):
     rows, cols = crop_box(32, 32)
     h, w = rows.stop - rows.start, cols.stop - cols.start
     torch.manual_seed(0)
-    nets = {layout: BrakeNet(h, w, camera(32), layout=layout).eval() for layout in LAYOUTS}
+    nets = {layout: BrakeNet(h, w, camera(32), layout=layout).eval() for layout in (1, 2)}
     clear = inputs_of(h, w)
     clear["labels"][:] = 1
     clear["depth"][:] = 80
@@ -284,3 +288,85 @@ def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):
     assert main(["train-brake", "--on", "0.3", "--off", "0.5", "--out", str(out)]) == 2
     assert "brake_head.off" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_grid_inputs_put_a_rock_on_the_ground_and_remember_it_below_the_image():
+    env = dict_env("rock_on_trail", px=64)
+    obs, info = env.reset(seed=30001)
+    inputs = GridInputs(env.unwrapped.camera, dt_s=env.unwrapped.control_dt)
+    front = CORRIDOR.front_offset_m
+    seen = []
+    for _ in range(200):
+        x = inputs.observe(Segmentation(labels=env.unwrapped.frame.labels), obs, env.unwrapped.sensed.depth)
+        seen.append((float(info["hazard_distance_m"]), x))
+        if 0.0 < info["hazard_distance_m"] < 0.8:
+            break
+        obs, _, term, trunc, info = env.step(np.array([0.0, 0.3], np.float32))
+        assert not (term or trunc)
+    env.close()
+    grid = seen[-1][1]["grid"]
+    assert grid.shape == (len(GRID_CHANNELS), 75, 30) and grid.dtype == np.uint8
+    cells_x = (np.arange(75) + 0.5) * 0.2
+    band = np.abs(-3.0 + (np.arange(30) + 0.5) * 0.2) < CORRIDOR.half_width_m
+    far = next(x for d, x in seen if 5.0 <= d <= 7.0)  # the rock 5-7 m ahead of the bumper
+    rock_row = np.flatnonzero(far["grid"][0][:, band].max(axis=1) > 0)
+    assert len(rock_row) and cells_x[rock_row].min() > front + 4.0  # labelled there, not nearer
+    assert far["grid"][4][:, band].max() >= 2  # and remembered over views already
+    near = (cells_x > front - 0.2) & (cells_x < front + 1.4)  # the rock 0.8 m ahead of the bumper
+    assert grid[4][np.ix_(near, band)].max() >= 3
+    # a frame that sees none of it (all sky: nothing on the ground) leaves what the memory holds
+    obs["state"][0] = 1.5  # moving, so the frame counts as a new view
+    blind = inputs.observe(Segmentation(labels=np.full((64, 64), SKY, np.uint8)), obs, None)
+    assert blind["grid"][0].max() == 0 and blind["grid"][4][np.ix_(near, band)].max() >= 3
+
+
+def test_the_grid_net_learns_where_the_corridor_ends_and_survives_a_mirror(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 320
+    grid = np.zeros((n, len(GRID_CHANNELS), 75, 30), np.uint8)
+    grid[:, 1] = 20  # traversable ground everywhere
+    hazard = rng.random(n) < 0.4
+    speed = np.full((n, 1), 4.0, np.float32)  # corridor 4 m ahead of the bumper
+    row = np.where(
+        hazard, int((CORRIDOR.front_offset_m + 2.0) / 0.2), int((CORRIDOR.front_offset_m + 8.0) / 0.2)
+    )
+    for i, r in enumerate(row):  # evidence 2 m ahead (inside) or 8 m ahead (beyond): the same pattern
+        col = 14 + rng.integers(-2, 3)
+        grid[i, 0, r : r + 2, col : col + 2] = 30
+        grid[i, 4, r : r + 2, col : col + 2] = 5
+    frames = BrakeFrames({"grid": grid, "speed": speed, "yaw_rate": rng.normal(0, 0.1, (n, 1)).astype(np.float32)},
+                         hazard, np.where(hazard, 2.0, np.inf).astype(np.float32), np.arange(n, dtype=np.int32))  # fmt: skip
+    net, history = fit(frames, camera=camera(64), epochs=4, batch_size=32, lr=3e-3, progress=False, layout=3)
+    assert isinstance(net, GridBrakeNet)
+    at_half = next(h for h in history if h.get("kept"))["val"][0]
+    assert at_half["recall"] == 1.0 and at_half["false_positive_rate"] == 0.0
+    one = {"grid": grid[0], "speed": speed[0], "yaw_rate": np.array([0.2], np.float32)}
+    again = load_net(save_net(net, tmp_path / "grid.pt"))
+    assert again.layout == 3 and again.probability(one) == net.probability(one)
+    batch = {k: torch.as_tensor(v)[None] for k, v in one.items()}
+    mirrored = GridBrakeNet.mirror(batch)
+    assert torch.equal(mirrored["grid"][0, :, :, 0], batch["grid"][0, :, :, -1])
+    assert float(mirrored["yaw_rate"]) == pytest.approx(-0.2)
+    with pytest.raises(InputError, match="layout-3 head needs inputs"):
+        fit(BrakeFrames({"speed": speed}, hazard, frames.distance_m, frames.episode), layout=3, epochs=1,
+            progress=False)  # fmt: skip
+
+
+def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_path):
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    out = tmp_path / "grid"
+    assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
+                 "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "1", "--workers", "1",
+                 "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--out", str(out)]) == 0  # fmt: skip
+    teacher = BrakeFrames.load(out / "frames" / "round_0.npz")
+    assert set(teacher.inputs) == {"grid", "speed", "yaw_rate"} and teacher.hazard.any()
+    assert teacher.inputs["grid"][teacher.hazard, 4].max() >= 3  # the hazard frames hold remembered evidence
+    assert set(BrakeFrames.load(out / "frames" / "round_1.npz").inputs) == {"grid", "speed", "yaw_rate"}
+    meta = json.loads((out / META_FILE).read_text())
+    assert [r["layout"] for r in meta["brake_training"]["rounds"]] == [3, 3]
+    policy = load_policy(out)
+    assert policy.brake_head.net.layout == 3
+    env = dict_env("rock_on_trail", px=64, rig="ideal")
+    rec = run_driver(env, PolicyDriver(out, "oracle"), seed=30003, max_steps=20)
+    env.close()
+    assert rec.steps == 20 and rec.score["collisions"] == 0

@@ -529,6 +529,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_positive_int, default=120, help="episodes recorded per round")
     p.add_argument("--rounds", type=_positive_int, default=2, help="round 0: teacher brakes; later: the head")
     p.add_argument("--epochs", type=_positive_int, default=8, help="training epochs per round")
+    p.add_argument(
+        "--layout", type=int, choices=(1, 2, 3), default=2,
+        help="the head's network: 2 (image crops, the default), 1 (the first head's), 3 (the ground grid "
+        "and hazard-memory evidence the pilot's hazard test builds)",
+    )  # fmt: skip
     p.add_argument("--on", type=float, default=0.5, help="brake at a hazard probability of at least this")
     p.add_argument("--off", type=float, default=0.3, help="release below this")
     p.add_argument(

@@ -204,13 +204,22 @@ class HazardMemory:
             yaw_rate_rps: measured yaw rate over the last step [rad/s], positive = left.
             config: the traversability settings that built the grid.
         """
+        hit = self.accumulate(hazard.grid, speed_mps, yaw_rate_rps, config)
+        return self._corridor_hazard(hazard, config, speed_mps, hits_now=hit, yaw_rate_rps=yaw_rate_rps)
+
+    def accumulate(
+        self, grid: GroundGrid, speed_mps: float, yaw_rate_rps: float, config: TraversabilityConfig
+    ) -> np.ndarray | None:
+        """Moves the odometry frame and adds this frame's evidence, without the corridor test (the
+        part of :meth:`update` that is a map of the ground, not a decision). Returns the codes of
+        the cells that held a hazard cluster in this frame, or None for a frame that added nothing
+        (taken before the vehicle moved ``min_travel_m``)."""
         cfg = self.config
         self._advance(float(speed_mps), float(yaw_rate_rps))
         self.clock_s += self.dt_s
         if self._used_at_m is not None and self.odometer_m - self._used_at_m < cfg.min_travel_m:
-            return self._corridor_hazard(hazard, config, speed_mps, yaw_rate_rps=yaw_rate_rps)
+            return None
         self._used_at_m = self.odometer_m
-        grid = hazard.grid
         blocked = clustered_cells(grid.non_traversable, config)  # the whole grid, not only the corridor
         hit = self._grid_codes(grid, blocked)
         near = np.unique((hit[:, None] + _NEIGHBOURS[None, :]).ravel())
@@ -237,7 +246,7 @@ class HazardMemory:
         self._evidence = np.minimum(evidence[keep], cfg.max_evidence)
         self._hit = is_hit[keep]
         self._confirmed = confirmed[keep] | (self._hit & (self._evidence >= cfg.confirm_frames))
-        return self._corridor_hazard(hazard, config, speed_mps, hits_now=hit, yaw_rate_rps=yaw_rate_rps)
+        return hit
 
     def _corridor_hazard(
         self,

@@ -13,6 +13,13 @@ and slows where the head is unsure, which shortens the corridor it must see, and
 braking onset (:mod:`offroad_sim.envs.scoring`). With ``max_speed_mps`` set, it coasts above that
 speed: the speed limit the head's range allows.
 
+Layout 3 (:class:`GridBrakeNet`, :class:`GridInputs`) reads, instead of the image crops, the ground
+the pilot's hazard test sees: this frame's labelled and raised pixels binned on a 0.2 m grid 15 m
+ahead, and the evidence a hazard memory has gathered on it over the episode by dead reckoning. The
+image head's evidence for a rock is strong only 3-5 m ahead; on the grid a rock is seen, and
+remembered, from 8-10 m. The memory's corridor test and its hysteresis are not used: what brakes
+is the network, and when is :class:`BrakeHeadConfig`'s.
+
 Ground truth is the label in training only (the scorer's own corridor, so a brake the head learns is
 the brake the scorer calls justified); it never reaches the head's input.
 
@@ -35,15 +42,23 @@ import torch
 from torch import nn
 
 from offroad_sim.classes import NUM_CLASSES
+from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.errors import InputError
 from offroad_sim.io import atomic_write
+from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
+from offroad_sim.traversability.hazard import near_field_hazard
+from offroad_sim.vehicle import CORRIDOR
 
 HEAD_FILE = "brake_head.pt"
 FRAMES = 2  # label maps the head sees, the newest last
 ROW_FROM = 0.25  # the crop: rows from this fraction of the image height to the bottom
 COL_FROM, COL_TO = 0.125, 0.875  # columns between these fractions of the width (the corridor's band)
 SPEED_SCALE_MPS = 10.0
-LAYOUTS = (1, 2)  # BrakeNet layouts: 2 is the default, 1 the first head's (0.2.2)
+LAYOUTS = (1, 2, 3)  # 1, 2: BrakeNet's (image crops; 1 is the first head's); 3: GridBrakeNet's (ground grid)
+IMAGE_KEYS = ("labels", "confidence", "depth", "speed")  # the inputs of layouts 1 and 2
+GRID_KEYS = ("grid", "speed", "yaw_rate")  # the inputs of layout 3
+GRID_CHANNELS = ("non_traversable", "traversable", "unconfident", "raised", "evidence")
+EVIDENCE_SCALE = 6.0  # the hazard memory's default cap on a cell's evidence [frames]
 
 
 @dataclass(frozen=True)
@@ -140,7 +155,11 @@ class BrakeInputs:
     def clear(self) -> None:
         self._history = None
 
-    def observe(self, seg, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def observe(
+        self, seg, obs: dict[str, np.ndarray], depth_m: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """This step's inputs from the segmentation and the dict observation (``depth_m``, the rig's
+        depth in metres, is layout 3's; these crops read the observation's ``depth_dm``)."""
         labels = np.asarray(seg.labels)[self.rows, self.cols].astype(np.uint8)
         if self._history is None:
             self._history = np.repeat(labels[None], FRAMES, axis=0)
@@ -158,6 +177,57 @@ class BrakeInputs:
             "confidence": conf[None],
             "depth": depth[self.rows, self.cols][None].astype(np.uint8),
             "speed": np.array([obs["state"][0]], np.float32),
+        }
+
+
+class GridInputs:
+    """Layout 3's input of each step, on the pilot's local ground grid (x 0-15 m ahead of the rear
+    axle, y +-3 m, 0.2 m cells; :class:`~offroad_sim.traversability.hazard.GroundGrid`): this frame's
+    pixel counts per cell (non-traversable, traversable, non-traversable left out for low confidence,
+    and those there because depth shows them rising), built from the segmenter's labels and
+    confidence and the rig's sensed depth exactly as the pilot's hazard test builds them, and the
+    evidence a :class:`~offroad_sim.control.hazard_memory.HazardMemory` has gathered over the
+    episode's frames at each cell (dead reckoning from the measured speed and yaw rate). Only the
+    memory's map is used, not its corridor test: what brakes is the network. ``grid`` (5, nx, ny)
+    uint8 (counts clipped at 255, evidence in frames), ``speed`` and ``yaw_rate`` (1,) float32
+    [m/s, rad/s, positive = left].
+
+    Args:
+        camera: the env's :class:`~offroad_sim.geometry.CameraSpec`.
+        config: the traversability settings of the pilot under this rig
+            (:meth:`~offroad_sim.rollout.stack.Stack.traversability`).
+        memory: hazard-memory settings (None: the default memory's).
+        dt_s: control period [s].
+    """
+
+    def __init__(self, camera, config: TraversabilityConfig = DEFAULT_CONFIG,
+                 memory: HazardMemoryConfig | None = None, dt_s: float = 0.1) -> None:  # fmt: skip
+        self.camera, self.config = camera, config
+        self.memory = HazardMemory(memory or DEFAULT_HAZARD_MEMORY, dt_s)
+
+    def clear(self) -> None:
+        self.memory.reset()
+
+    def observe(
+        self, seg, obs: dict[str, np.ndarray], depth_m: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        speed, yaw_rate = float(obs["state"][0]), float(obs["state"][1])
+        grid = near_field_hazard(seg.labels, self.camera, speed_mps=speed, depth=depth_m,
+                                 confidence=seg.confidence, config=self.config, yaw_rate_rps=yaw_rate).grid  # fmt: skip
+        self.memory.accumulate(grid, speed, yaw_rate, self.config)
+        nx, ny = grid.non_traversable.shape
+        evidence = np.zeros((nx, ny), np.float32)
+        x, y, ev, _ = self.memory.remembered_m().T
+        ix = np.floor((x - grid.x_min_m) / grid.cell_m).astype(np.intp)
+        iy = np.floor((y - grid.y_min_m) / grid.cell_m).astype(np.intp)
+        on = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        np.maximum.at(evidence, (ix[on], iy[on]), ev[on])
+        raised = grid.raised if grid.raised is not None else np.zeros((nx, ny), np.int64)
+        counts = [grid.non_traversable, grid.traversable, grid.unconfident, raised, evidence]
+        return {
+            "grid": np.stack([np.minimum(c, 255) for c in counts]).astype(np.uint8),
+            "speed": np.array([speed], np.float32),
+            "yaw_rate": np.array([yaw_rate], np.float32),
         }
 
 
@@ -183,8 +253,8 @@ class BrakeNet(nn.Module):
     def __init__(self, height: int, width: int, camera: tuple = (128, 128, 60.0, 12.0, 1.6),
                  channels: int = 24, layout: int = 2) -> None:  # fmt: skip
         super().__init__()
-        if layout not in LAYOUTS:
-            raise InputError(f"brake head: layout {layout!r} is not one of {LAYOUTS}")
+        if layout not in (1, 2):
+            raise InputError(f"brake head: BrakeNet's layout {layout!r} is not 1 or 2 (3 is GridBrakeNet's)")
         self.height, self.width, self.channels, self.layout = height, width, channels, layout
         self.camera = tuple(float(c) for c in camera)
         frame_h, frame_w, fovy, pitch, lens_m = self.camera
@@ -219,6 +289,13 @@ class BrakeNet(nn.Module):
             )  # fmt: skip
         self.score = nn.Conv2d(c, 1, kernel_size=1)
 
+    input_keys = IMAGE_KEYS
+
+    @staticmethod
+    def mirror(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The batch seen in a mirror (left and right swapped): the crops flipped."""
+        return {k: v.flip(-1) if v.ndim == 4 else v for k, v in batch.items()}
+
     def forward(self, labels, confidence, depth, speed) -> torch.Tensor:
         """Logits (B,) of (B, FRAMES, h, w) ids, (B, 1, h, w) confidence and depth (uint8), (B, 1) speed."""
         ray = self.ray
@@ -239,24 +316,128 @@ class BrakeNet(nn.Module):
 
     def probability(self, inputs: dict[str, np.ndarray]) -> float:
         """The hazard probability of one step's :class:`BrakeInputs`."""
-        with torch.no_grad():
-            t = {k: torch.as_tensor(v)[None] for k, v in inputs.items()}
-            return float(torch.sigmoid(self(t["labels"], t["confidence"], t["depth"], t["speed"]))[0])
+        return _probability(self, inputs)
+
+    def shape(self) -> dict[str, Any]:
+        """What :func:`load_net` needs to rebuild it."""
+        return {"height": self.height, "width": self.width}
 
 
-def save_net(net: BrakeNet, path: str | Path) -> Path:
+class GridBrakeNet(nn.Module):
+    """Layout 3: per cell of the ground grid (:class:`GridInputs`), the counts (log-scaled) and the
+    memory's evidence, with the cell's forward and lateral position, how far beyond the scorer's
+    stopping corridor at this speed it lies (forward distance from the front bumper less
+    ``StoppingCorridor.length_m(speed)``, negative inside: the physics of a stop, not a decision),
+    the speed and the yaw rate. Three 3x3 layers (the last dilated: a 1.4 m field, enough for a
+    rock and its rim) score every cell, and a soft maximum over the cells that hold (or border) a
+    non-traversable, unconfident or raised pixel or remembered evidence, and a learnt logit of "nothing
+    there", gives the logit: "is any of them a hazard in the corridor the command acts on".
+
+    Args:
+        nx, ny: grid cells forward and across.
+        cell_m, y_min_m: cell side and the grid's right edge [m] (its near edge is the rear axle).
+        camera: as :class:`BrakeNet`'s (the grid is built from that camera's pixels).
+        channels: width of the per-cell layers.
+    """
+
+    layout = 3
+    input_keys = GRID_KEYS
+
+    def __init__(self, nx: int, ny: int, cell_m: float = 0.2, y_min_m: float = -3.0,
+                 camera: tuple = (128, 128, 60.0, 12.0, 1.6), channels: int = 16) -> None:  # fmt: skip
+        super().__init__()
+        self.nx, self.ny, self.cell_m, self.y_min_m, self.channels = (
+            int(nx),
+            int(ny),
+            float(cell_m),
+            float(y_min_m),
+            channels,
+        )
+        self.camera = tuple(float(c) for c in camera)
+        x = (torch.arange(self.nx, dtype=torch.float32) + 0.5) * self.cell_m
+        y = self.y_min_m + (torch.arange(self.ny, dtype=torch.float32) + 0.5) * self.cell_m
+        xx, yy = torch.meshgrid(x, y, indexing="ij")
+        self.register_buffer("xy", torch.stack([xx, yy])[None], persistent=False)
+        self.front_m = CORRIDOR.front_offset_m
+        c = channels
+        n_in = len(GRID_CHANNELS) + 5  # the grid's, forward, lateral, beyond the corridor, speed, yaw rate
+        self.cell = nn.Sequential(
+            nn.Conv2d(n_in, c, kernel_size=3, padding=1), nn.ReLU(),
+            nn.Conv2d(c, c, kernel_size=3, padding=1), nn.ReLU(),
+            nn.Conv2d(c, c, kernel_size=3, padding=2, dilation=2), nn.ReLU(),
+        )  # fmt: skip
+        self.score = nn.Conv2d(c, 1, kernel_size=1)
+        self.nothing = nn.Parameter(torch.full((1, 1), -3.0))  # the logit of a grid with nothing in it
+
+    @staticmethod
+    def mirror(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The batch seen in a mirror: the grid's lateral axis flipped, the yaw rate negated."""
+        return {**batch, "grid": batch["grid"].flip(-1), "yaw_rate": -batch["yaw_rate"]}
+
+    def forward(self, grid, speed, yaw_rate) -> torch.Tensor:
+        """Logits (B,) of (B, 5, nx, ny) uint8 grids and (B, 1) speed [m/s] and yaw rate [rad/s]."""
+        g = grid.float()
+        counts = torch.log1p(g[:, :4]) / math.log(256.0)
+        evidence = g[:, 4:5] / EVIDENCE_SCALE
+        b = g.shape[0]
+        v = speed.float().clamp(min=0.0)
+        length = torch.clamp(v * CORRIDOR.reaction_time_s + v * v / (2.0 * CORRIDOR.brake_decel_mps2),
+                             min=CORRIDOR.min_length_m)  # fmt: skip
+        xy = self.xy.expand(b, -1, -1, -1)
+        beyond = (xy[:, :1] - self.front_m - length[:, :, None, None]) / 5.0
+        per = lambda t: t.float()[:, :, None, None].expand(-1, 1, self.nx, self.ny)  # noqa: E731
+        x = torch.cat([counts, evidence, xy[:, :1] / 10.0, xy[:, 1:] / 2.0, beyond, per(speed) / SPEED_SCALE_MPS,
+                       per(yaw_rate)], dim=1)  # fmt: skip
+        logits = self.score(self.cell(x))
+        # only cells with something in or next to them can be the hazard: the rest would drown the few
+        # that matter in a soft maximum over 2,250 cells, and learn nothing
+        something = torch.nn.functional.max_pool2d(
+            (g[:, [0, 2, 3, 4]].sum(1, keepdim=True) > 0).float(), 3, 1, 1
+        )
+        logits = logits.masked_fill(something == 0, -torch.inf).flatten(1)
+        return torch.logsumexp(torch.cat([logits, self.nothing.expand(b, 1)], dim=1), dim=1)
+
+    def probability(self, inputs: dict[str, np.ndarray]) -> float:
+        """The hazard probability of one step's :class:`GridInputs`."""
+        return _probability(self, inputs)
+
+    def shape(self) -> dict[str, Any]:
+        return {"nx": self.nx, "ny": self.ny, "cell_m": self.cell_m, "y_min_m": self.y_min_m}
+
+
+def _probability(net, inputs: dict[str, np.ndarray]) -> float:
+    with torch.no_grad():
+        t = {k: torch.as_tensor(inputs[k])[None] for k in net.input_keys}
+        return float(torch.sigmoid(net(**t))[0])
+
+
+def make_inputs(layout: int, frame_hw: tuple[int, int], camera, config: TraversabilityConfig = DEFAULT_CONFIG,
+                memory: HazardMemoryConfig | None = None, dt_s: float = 0.1):  # fmt: skip
+    """The per-step input builder of a net of ``layout``: :class:`BrakeInputs` (1, 2) or
+    :class:`GridInputs` (3)."""
+    if layout == 3:
+        return GridInputs(camera, config, memory, dt_s)
+    return BrakeInputs(frame_hw)
+
+
+def save_net(net: BrakeNet | GridBrakeNet, path: str | Path) -> Path:
     """The network's weights and shape, atomically."""
-    blob = {"height": net.height, "width": net.width, "camera": list(net.camera), "channels": net.channels,
-            "layout": net.layout, "state_dict": net.state_dict()}  # fmt: skip
+    blob = {**net.shape(), "camera": list(net.camera), "channels": net.channels, "layout": net.layout,
+            "state_dict": net.state_dict()}  # fmt: skip
     return atomic_write(path, lambda p: torch.save(blob, p))
 
 
-def load_net(path: str | Path) -> BrakeNet:
+def load_net(path: str | Path) -> BrakeNet | GridBrakeNet:
     """A network written by :func:`save_net`; InputError naming the file otherwise."""
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        net = BrakeNet(int(blob["height"]), int(blob["width"]), tuple(blob["camera"]), int(blob["channels"]),
-                       int(blob.get("layout", 1)))  # fmt: skip
+        layout = int(blob.get("layout", 1))
+        if layout == 3:
+            net = GridBrakeNet(int(blob["nx"]), int(blob["ny"]), float(blob["cell_m"]), float(blob["y_min_m"]),
+                               tuple(blob["camera"]), int(blob["channels"]))  # fmt: skip
+        else:
+            net = BrakeNet(int(blob["height"]), int(blob["width"]), tuple(blob["camera"]), int(blob["channels"]),
+                           layout)  # fmt: skip
         net.load_state_dict(blob["state_dict"])
     except Exception as exc:  # a missing, corrupt or foreign file: the user's, not our bug
         raise InputError(f"{path}: not a brake head ({type(exc).__name__}: {exc})") from None
@@ -267,7 +448,7 @@ def load_net(path: str | Path) -> BrakeNet:
 class BrakeHead:
     """The head as it drives: probability, then the on/off hysteresis of :class:`BrakeHeadConfig`."""
 
-    def __init__(self, net: BrakeNet, config: BrakeHeadConfig) -> None:
+    def __init__(self, net: BrakeNet | GridBrakeNet, config: BrakeHeadConfig) -> None:
         self.net, self.config = net, config
         self.braking = self.coasting = False
         self.probability = 0.0

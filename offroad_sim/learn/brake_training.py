@@ -20,7 +20,15 @@ from torch.nn import functional as F
 
 from offroad_sim.errors import InputError
 from offroad_sim.io import atomic_write, write_json
-from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs, BrakeNet, save_net
+from offroad_sim.learn.brake_head import (
+    LAYOUTS,
+    BrakeHead,
+    BrakeHeadConfig,
+    BrakeNet,
+    GridBrakeNet,
+    make_inputs,
+    save_net,
+)
 from offroad_sim.learn.imitation import (
     drive_entry,
     renumber_episodes,
@@ -29,15 +37,14 @@ from offroad_sim.learn.imitation import (
     worker_policy,
 )
 
-INPUT_KEYS = ("labels", "confidence", "depth", "speed")
-
 
 @dataclass
 class BrakeFrames:
     """Recorded head inputs with their labels.
 
     Attributes:
-        inputs: ``{key: (N, ...)}`` of :class:`BrakeInputs`.
+        inputs: ``{key: (N, ...)}`` of the layout's inputs (:class:`~.brake_head.BrakeInputs` or
+            :class:`~.brake_head.GridInputs`).
         hazard: (N,) bool, the scorer's ``hazard_ahead`` at the state observed.
         distance_m: (N,) float32, ground-truth distance to the nearest hazard in the corridor [m] (inf).
         episode: (N,) int32 episode index.
@@ -54,7 +61,7 @@ class BrakeFrames:
     @classmethod
     def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
         parts = [p for p in parts if len(p)]
-        return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in INPUT_KEYS},
+        return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in parts[0].inputs},
                    np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
                    renumber_episodes([p.episode for p in parts]))  # fmt: skip
 
@@ -66,21 +73,27 @@ class BrakeFrames:
     @classmethod
     def load(cls, path: str | Path) -> BrakeFrames:
         with np.load(path) as z:
-            return cls({k: z[f"in_{k}"] for k in INPUT_KEYS}, z["hazard"], z["distance_m"], z["episode"])
+            inputs = {k[3:]: z[k] for k in z.files if k.startswith("in_")}
+            return cls(inputs, z["hazard"], z["distance_m"], z["episode"])
 
 
 class BrakeRecorder:
     """Drives a base policy with a brake, and records the head's inputs and the label every step.
 
     The brake is the ground truth's (``head=None``: the teacher, braking while ``hazard_ahead``) or a
-    :class:`BrakeHead`'s. Its ``act`` follows the :class:`~offroad_sim.rollout.driver.Driver` protocol.
+    :class:`BrakeHead`'s. It records the inputs of ``layout`` (the head's, with a head), built with the
+    traversability settings ``config`` and hazard memory ``memory`` (layout 3: the pilot's under the
+    rig). Its ``act`` follows the :class:`~offroad_sim.rollout.driver.Driver` protocol.
     """
 
     def __init__(self, policy, perception: str, head: BrakeHead | None = None, perception_config: str | None = None,
-                 brake: float = -1.0) -> None:  # fmt: skip
+                 brake: float = -1.0, layout: int = 2, config=None, memory=None) -> None:  # fmt: skip
         from offroad_sim.envs.segmentation_obs import resolve_segmenter
+        from offroad_sim.traversability import DEFAULT_CONFIG
 
         self.policy, self.head, self.brake = policy, head, brake
+        self.layout = head.net.layout if head is not None else layout
+        self.config, self.memory = config or DEFAULT_CONFIG, memory
         self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
         self.segmenter = resolve_segmenter(perception, perception_config)
         self.frames: list[dict[str, np.ndarray]] = []
@@ -95,7 +108,9 @@ class BrakeRecorder:
         start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.builder = PolicyObservation(self.policy.spec, hw)
         self.policy.reset()
-        self.inputs = BrakeInputs(hw)
+        self.inputs = make_inputs(
+            self.layout, hw, env.unwrapped.camera, self.config, self.memory, env.unwrapped.control_dt
+        )
         if self.head is not None:
             self.head.reset()
         self.frames, self.hazard, self.distance = [], [], []
@@ -105,7 +120,7 @@ class BrakeRecorder:
 
         seg = segment(self.segmenter, obs)
         action = self.policy.act(self.builder.observe(seg, obs))
-        x = self.inputs.observe(seg, obs)
+        x = self.inputs.observe(seg, obs, env.unwrapped.sensed.depth)
         self.frames.append(x)
         self.hazard.append(bool(info["hazard_ahead"]))
         self.distance.append(float(info["hazard_distance_m"]))
@@ -120,18 +135,23 @@ class BrakeRecorder:
 def record_job(job: dict[str, Any]) -> dict[str, Any]:
     """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
     (folder or ``default``), ``perception``, ``rig``, ``camera_px``, ``head`` (a policy folder whose
-    head's network brakes with the settings ``head_config``, or None for the teacher),
-    ``stop_patience_s``."""
+    head's network brakes with the settings ``head_config``, or None for the teacher), ``layout``
+    (the teacher's inputs), ``stop_patience_s``. Layout 3's grid is built with the pilot's
+    traversability settings and memory under the rig (:class:`~offroad_sim.rollout.stack.Stack`)."""
+    from offroad_sim.rollout.stack import Stack
+
     env = worker_env(job["scenario"], job["camera_px"], job["rig"])
     head = None
     if job["head"] is not None:  # the folder's network, braking with the run's settings
         net = worker_policy(job["head"]).brake_head.net
         head = BrakeHead(net, BrakeHeadConfig(**job["head_config"]))
+    stack = Stack("brake-recorder", job["perception"], rig=job["rig"], camera_px=job["camera_px"])
     driver = BrakeRecorder(
-        worker_policy(job["policy"]), job["perception"], head, job.get("perception_config")
-    )
+        worker_policy(job["policy"]), job["perception"], head, job.get("perception_config"),
+        layout=job.get("layout", 2), config=stack.traversability(), memory=stack.memory(),
+    )  # fmt: skip
     rec = drive_entry(env, driver, job)
-    inputs = {k: np.stack([f[k] for f in driver.frames]) for k in INPUT_KEYS}
+    inputs = {k: np.stack([f[k] for f in driver.frames]) for k in driver.frames[0]}
     return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
             "score": rec.score}  # fmt: skip
 
@@ -148,12 +168,16 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
     return BrakeFrames.concat(parts), [r["score"] for r in results]
 
 
-def _batch(frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:
-    return {k: torch.as_tensor(frames.inputs[k][idx]) for k in INPUT_KEYS}
+def _batch(net, frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:
+    missing = [k for k in net.input_keys if k not in frames.inputs]
+    if missing:
+        raise InputError(f"brake frames: a layout-{net.layout} head needs inputs {missing}, the frames hold "
+                         f"{sorted(frames.inputs)} (recorded for another layout)")  # fmt: skip
+    return {k: torch.as_tensor(frames.inputs[k][idx]) for k in net.input_keys}
 
 
 def predict(
-    net: BrakeNet, frames: BrakeFrames, idx: np.ndarray | None = None, batch: int = 512
+    net: BrakeNet | GridBrakeNet, frames: BrakeFrames, idx: np.ndarray | None = None, batch: int = 512
 ) -> np.ndarray:
     """Hazard probabilities of ``frames`` (or of the rows ``idx``)."""
     idx = np.arange(len(frames)) if idx is None else idx
@@ -161,10 +185,7 @@ def predict(
     net.eval()
     with torch.no_grad():
         for s in range(0, len(idx), batch):
-            b = _batch(frames, idx[s : s + batch])
-            out[s : s + batch] = torch.sigmoid(
-                net(b["labels"], b["confidence"], b["depth"], b["speed"])
-            ).numpy()
+            out[s : s + batch] = torch.sigmoid(net(**_batch(net, frames, idx[s : s + batch]))).numpy()
     return out
 
 
@@ -201,10 +222,10 @@ def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
 
 def fit(
     frames: BrakeFrames, *, camera: tuple = (128, 128, 60.0, 12.0, 1.6), lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
-    weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | None = None,
-    progress: bool = True,
-) -> tuple[BrakeNet, list[dict[str, Any]]]:  # fmt: skip
-    """Trains a :class:`BrakeNet` on ``frames`` against :func:`brake_labels` (binary cross-entropy,
+    weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | GridBrakeNet | None = None,
+    progress: bool = True, layout: int = 2,
+) -> tuple[BrakeNet | GridBrakeNet, list[dict[str, Any]]]:  # fmt: skip
+    """Trains a :class:`BrakeNet` (``layout`` 1, 2) or :class:`GridBrakeNet` (3) on ``frames`` against :func:`brake_labels` (binary cross-entropy,
     positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
     band being symmetric; Adam with the learning rate annealed to 0 on a cosine); episodes split into train and validation, and the epoch with the lowest
     validation loss is kept (the nets overfit the few hundred episodes of a run within a few epochs).
@@ -221,8 +242,13 @@ def fit(
     train_idx, val_idx = np.flatnonzero(~is_val), np.flatnonzero(is_val)
     if len(episodes) < 2:  # one episode: it is both (``val_on_train`` in the history says so)
         train_idx = val_idx
-    h, w = frames.inputs["labels"].shape[2:]
-    net = net or BrakeNet(int(h), int(w), camera)
+    if net is None and layout == 3:
+        nx, ny = frames.inputs["grid"].shape[2:] if "grid" in frames.inputs else (0, 0)
+        net = GridBrakeNet(int(nx), int(ny), camera=camera)
+    elif net is None:
+        h, w = frames.inputs["labels"].shape[2:] if "labels" in frames.inputs else (0, 0)
+        net = BrakeNet(int(h), int(w), camera, layout=layout)
+    _batch(net, frames, np.zeros(0, np.intp))  # the frames are of the net's layout
     labels = torch.as_tensor(target.astype(np.float32))
     pos = float(target[train_idx].mean())
     pos_weight = torch.tensor((1.0 - pos) / max(pos, 1e-3))
@@ -237,10 +263,10 @@ def fit(
         total = 0.0
         for s in range(0, len(order), batch_size):
             idx = order[s : s + batch_size]
-            b = _batch(frames, idx)
+            b = _batch(net, frames, idx)
             if rng.random() < 0.5:
-                b = {k: v.flip(-1) if v.ndim == 4 else v for k, v in b.items()}
-            logit = net(b["labels"], b["confidence"], b["depth"], b["speed"])
+                b = net.mirror(b)
+            logit = net(**b)
             loss = F.binary_cross_entropy_with_logits(logit, labels[idx], pos_weight=pos_weight)
             opt.zero_grad()
             loss.backward()
@@ -283,6 +309,7 @@ class BrakeTrainConfig:
     workers: int = 2
     camera_px: int = 128
     seed: int = 0
+    layout: int = 2
     head: BrakeHeadConfig = BrakeHeadConfig()
     stop_patience_s: float = 4.0
     command: str = ""
@@ -293,6 +320,8 @@ class BrakeTrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise InputError(f"--{name}: expected a whole number >= {lo}, got {v!r}")
+        if self.layout not in LAYOUTS:
+            raise InputError(f"--layout: expected one of {', '.join(map(str, LAYOUTS))}, got {self.layout!r}")
         a, b = self.seeds
         if not 0 <= a < b:
             raise InputError(f"--seeds: expected A:B with 0 <= A < B, got {a}:{b}")
@@ -367,7 +396,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         path = out / "frames" / f"round_{k}.npz"
         if not path.exists():
             jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
-                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(),
+                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout,
                      "stop_patience_s": cfg.stop_patience_s}
                     for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
             frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
@@ -383,8 +412,9 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             continue
         data = BrakeFrames.concat(parts)
         net, history = fit(
-            data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress
-        )
+            data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress,
+            layout=cfg.layout,
+        )  # fmt: skip
         rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
                        "layout": net.layout, "history": history})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]

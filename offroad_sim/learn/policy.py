@@ -34,7 +34,7 @@ from offroad_sim.envs.segmentation_obs import (
 )
 from offroad_sim.errors import InputError
 from offroad_sim.io import temp_sibling, write_json
-from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, BrakeInputs
+from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, make_inputs
 from offroad_sim.perception.runtime.segmenter import Segmentation, start_episode
 from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.stack import Stack, register_driver
@@ -301,7 +301,8 @@ class PolicyDriver:
         perception: the segmenter in front of it: any ``--perception`` value
             (:mod:`offroad_sim.perception.runtime.resolve`).
         shield: add the braking shield.
-        config, memory: the shield's traversability settings and hazard memory.
+        config, memory: the shield's traversability settings and hazard memory (and those a
+            layout-3 brake head builds its ground grid and evidence with).
         perception_config: a model file's or entry point's perception config (None: beside the file).
     """
 
@@ -331,7 +332,8 @@ class PolicyDriver:
         start_episode(self.segmenter, int(env.unwrapped.world_seed))  # an error model's stream
         self.head_inputs = None
         if self.policy.brake_head is not None:
-            self.head_inputs = BrakeInputs(frame_hw)
+            self.head_inputs = make_inputs(self.policy.brake_head.net.layout, frame_hw, env.unwrapped.camera,
+                                           self.config, self.memory_config, env.unwrapped.control_dt)  # fmt: skip
             self.policy.brake_head.check_frame(env.unwrapped.camera, self.policy.name)
             self.policy.brake_head.reset()
         if self.use_shield:
@@ -345,7 +347,9 @@ class PolicyDriver:
         pobs = self.builder.observe(seg, obs)
         action = self.policy.act(pobs)
         head = self.policy.brake_head
-        head_braking = head is not None and head.step(self.head_inputs.observe(seg, obs))
+        head_braking = head is not None and head.step(
+            self.head_inputs.observe(seg, obs, env.unwrapped.sensed.depth)
+        )
         if head is not None:
             action[1] = head.command(action[1])
         braking = False

@@ -364,9 +364,32 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     assert set(BrakeFrames.load(out / "frames" / "round_1.npz").inputs) == {"grid", "speed", "yaw_rate"}
     meta = json.loads((out / META_FILE).read_text())
     assert [r["layout"] for r in meta["brake_training"]["rounds"]] == [3, 3]
+    teacher_drove = meta["brake_training"]["rounds"][0]["driving"]
+    assert teacher_drove["hazard_episodes"] == 1 and teacher_drove["hazard_stops"] == 1  # the teacher stopped
+    assert (out / "rounds.png").stat().st_size > 0
     policy = load_policy(out)
     assert policy.brake_head.net.layout == 3
     env = dict_env("rock_on_trail", px=64, rig="ideal")
     rec = run_driver(env, PolicyDriver(out, "oracle"), seed=30003, max_steps=20)
     env.close()
     assert rec.steps == 20 and rec.score["collisions"] == 0
+
+
+def test_round_driving_counts_hazard_stops_collisions_and_clear_driving_by_episode_kind():
+    from offroad_sim.learn.brake_training import round_driving
+
+    jobs = [{"scenario": "rock_on_trail", "case": None}, {"scenario": "trail_easy", "case": {"place": {"kind": "log"}}},
+            {"scenario": "trail_rough", "case": None}, {"scenario": "trail_easy", "case": {"place": {"kind": "mud"}}}]  # fmt: skip
+    score = {
+        "collisions": 0,
+        "justified_brakes": 0,
+        "distance_m": 500.0,
+        "phantom_brakes": 0,
+        "success": False,
+    }
+    scores = [{**score, "justified_brakes": 1}, {**score, "collisions": 1, "justified_brakes": 1},
+              {**score, "phantom_brakes": 2, "success": True}, {**score, "phantom_brakes": 1}]  # fmt: skip
+    assert round_driving(jobs, scores) == {
+        "hazard_episodes": 2, "hazard_collisions": 1, "hazard_stops": 1, "clear_episodes": 2, "clear_km": 1.0,
+        "phantom_brakes": 3, "trail_episodes": 1, "trail_goals": 1,
+    }  # fmt: skip

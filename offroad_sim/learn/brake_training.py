@@ -168,6 +168,78 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
     return BrakeFrames.concat(parts), [r["score"] for r in results]
 
 
+def round_driving(jobs: list[dict[str, Any]], scores: list[dict[str, Any]]) -> dict[str, Any]:
+    """How a recorded round drove, from its jobs and their scores: on **hazard** episodes
+    (rock_on_trail and stop cases: rocks, logs) how many there were, how many had a collision and
+    how many stopped (a justified brake, no collision); on **clear** ones (the trails and the
+    drive-through cases) the km, the phantom brakes and, on the trails, the goals reached. Round 0 is
+    the teacher's (it brakes on the ground truth), round k the head of round k - 1's."""
+    from offroad_sim.learn.mix import STOP_KINDS
+
+    out = {"hazard_episodes": 0, "hazard_collisions": 0, "hazard_stops": 0, "clear_episodes": 0, "clear_km": 0.0,
+           "phantom_brakes": 0, "trail_episodes": 0, "trail_goals": 0}  # fmt: skip
+    for job, score in zip(jobs, scores, strict=True):
+        case = job.get("case")
+        if job["scenario"] == "rock_on_trail" or (case and case["place"]["kind"] in STOP_KINDS):
+            out["hazard_episodes"] += 1
+            hit = score["collisions"] > 0
+            out["hazard_collisions"] += int(hit)
+            out["hazard_stops"] += int(not hit and score["justified_brakes"] > 0)
+            continue
+        out["clear_episodes"] += 1
+        out["clear_km"] += score["distance_m"] / 1000.0
+        out["phantom_brakes"] += score["phantom_brakes"]
+        if case is None:
+            out["trail_episodes"] += 1
+            out["trail_goals"] += int(bool(score["success"]))
+    return out
+
+
+def plot_rounds(out: Path, rounds: list[dict[str, Any]]) -> Path:
+    """``rounds.png``: per DAgger round, how the round's recordings drove (:func:`round_driving`:
+    rocks hit and stopped for, phantom brakes per km, trail goals) and the fitted head's recall and
+    false positives per clear frame at p >= 0.9 on the held-out episodes."""
+    import matplotlib.pyplot as plt
+
+    from offroad_sim.io import save_figure
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    drove = [(r["round"], r["driving"]) for r in rounds if r.get("driving")]
+    k = [i for i, _ in drove]
+    share = lambda d, key, n: d[key] / max(d[n], 1)  # noqa: E731
+    axes[0].plot(
+        k,
+        [share(d, "hazard_collisions", "hazard_episodes") for _, d in drove],
+        "o-",
+        label="hazard episodes with a collision",
+    )
+    axes[0].plot(
+        k,
+        [share(d, "hazard_stops", "hazard_episodes") for _, d in drove],
+        "o-",
+        label="hazard episodes stopped",
+    )
+    axes[0].plot(k, [share(d, "trail_goals", "trail_episodes") for _, d in drove], "o-", label="trail goals")
+    axes[0].set(title="recorded driving (round 0: the teacher)", xlabel="round (driven by the previous round's head)",
+                ylim=(-0.05, 1.05))  # fmt: skip
+    axes[0].legend(fontsize=8)
+    axes[1].plot(k, [d["phantom_brakes"] / max(d["clear_km"], 0.01) for _, d in drove], "o-")
+    axes[1].set(title="phantom brakes per km on clear episodes", xlabel="round")
+    fits = [(r["round"], next(h for h in r["history"] if h.get("kept"))) for r in rounds if r.get("history")]
+    at = lambda h: next(v for v in h["val"] if v["threshold"] == 0.9)  # noqa: E731
+    axes[2].plot([i for i, _ in fits], [at(h)["recall"] for _, h in fits], "o-", label="recall at p >= 0.9")
+    axes[2].plot([i for i, _ in fits], [100 * at(h)["false_positive_rate"] for _, h in fits], "o-",
+                 label="false positives per clear frame [%]")  # fmt: skip
+    axes[2].set(
+        title="the head fitted after the round (held-out episodes)", xlabel="round (fitted on rounds 0..k)"
+    )
+    axes[2].legend(fontsize=8)
+    for ax in axes:
+        ax.set_xticks(sorted({r["round"] for r in rounds}))
+    fig.tight_layout()
+    return save_figure(Path(out) / "rounds.png", fig)
+
+
 def _batch(net, frames: BrakeFrames, idx: np.ndarray) -> dict[str, torch.Tensor]:
     missing = [k for k in net.input_keys if k not in frames.inputs]
     if missing:
@@ -394,21 +466,23 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     parts, rounds = [], []
     for k in range(cfg.rounds):
         path = out / "frames" / f"round_{k}.npz"
+        jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
+                 "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout,
+                 "stop_patience_s": cfg.stop_patience_s}
+                for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
         if not path.exists():
-            jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
-                     "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout,
-                     "stop_patience_s": cfg.stop_patience_s}
-                    for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
             frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
             path.parent.mkdir(parents=True, exist_ok=True)
             frames.save(path)
             write_json(path.with_suffix(".scores.json"), scores)
         parts.append(BrakeFrames.load(path))
+        driving = round_driving(jobs, json.loads(path.with_suffix(".scores.json").read_text()))
         fit_path = path.with_suffix(".fit.json")
         if fit_path.exists() or (out / "frames" / f"round_{k + 1}.npz").exists():
             # resumed: this round was fit (its head was written before its record) or is not needed again
             rounds.append(json.loads(fit_path.read_text()) if fit_path.exists() else
                           {"round": k, "frames": sum(len(f) for f in parts), "history": None})  # fmt: skip
+            rounds[-1]["driving"] = driving
             continue
         data = BrakeFrames.concat(parts)
         net, history = fit(
@@ -416,7 +490,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             layout=cfg.layout,
         )  # fmt: skip
         rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
-                       "layout": net.layout, "history": history})  # fmt: skip
+                       "layout": net.layout, "history": history, "driving": driving})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
@@ -426,4 +500,25 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)
         write_json(fit_path, rounds[-1])  # after the head: a round with a record has its head written
+    _record_driving(out, rounds)
+    plot_rounds(out, rounds)
     return {"out": str(out), "rounds": rounds}
+
+
+def _record_driving(out: Path, rounds: list[dict[str, Any]]) -> None:
+    """Adds each round's ``driving`` to ``policy.json``'s ``brake_training.rounds`` (a resumed run
+    that fits nothing new still records how its rounds drove)."""
+    import json
+
+    from offroad_sim.learn.policy import META_FILE
+
+    meta_path = out / META_FILE
+    if not meta_path.exists():
+        return
+    meta = json.loads(meta_path.read_text())
+    training = meta.get("brake_training") or {}
+    by_round = {r["round"]: r["driving"] for r in rounds if r.get("driving")}
+    for r in training.get("rounds", []):
+        if r.get("round") in by_round:
+            r["driving"] = by_round[r["round"]]
+    write_json(meta_path, meta)

@@ -393,3 +393,20 @@ def test_round_driving_counts_hazard_stops_collisions_and_clear_driving_by_episo
         "hazard_episodes": 2, "hazard_collisions": 1, "hazard_stops": 1, "clear_episodes": 2, "clear_km": 1.0,
         "phantom_brakes": 3, "trail_episodes": 1, "trail_goals": 1,
     }  # fmt: skip
+
+
+def test_the_label_margin_sets_the_corridor_the_labels_and_the_teacher_use(tmp_path, capsys):
+    from offroad_sim.learn.brake_training import record_job
+
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    job = {"scenario": "rock_on_trail", "seed": 30002, "case": None, "policy": str(base), "perception": "oracle",
+           "rig": "ideal", "camera_px": 64, "head": None, "head_config": {}, "layout": 3, "stop_patience_s": 2.0}  # fmt: skip
+    first = {}
+    for margin in (None, 0.0, 1.0):
+        rec = record_job({**job, "label_margin_m": margin})
+        assert rec["hazard"].any() and rec["score"]["collisions"] == 0  # the teacher stops on its own label
+        first[margin] = int(np.argmax(rec["hazard"]))
+    assert first[1.0] <= first[None] <= first[0.0]  # a wider corridor reaches the rock no later
+    out = tmp_path / "o"
+    assert main(["train-brake", "--label-margin", "2", "--out", str(out)]) == 2
+    assert "--label-margin" in capsys.readouterr().err and not out.exists()

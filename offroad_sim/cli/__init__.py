@@ -534,6 +534,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="the head's network: 2 (image crops, the default), 1 (the first head's), 3 (the ground grid "
         "and hazard-memory evidence the pilot's hazard test builds)",
     )  # fmt: skip
+    p.add_argument(
+        "--label-margin", type=float, default=None, metavar="M",
+        help="the label's corridor: the vehicle's width plus M metres each side (default: the scorer's "
+        "stopping corridor, 0.3 m); a narrower one does not teach braking for what the vehicle passes",
+    )  # fmt: skip
     p.add_argument("--on", type=float, default=0.5, help="brake at a hazard probability of at least this")
     p.add_argument("--off", type=float, default=0.3, help="release below this")
     p.add_argument(

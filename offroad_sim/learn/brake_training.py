@@ -3,12 +3,14 @@ labels while a base policy drives a scenario mix, fitting it, and ``offroad-sim 
 
 Round 0 records with a teacher that brakes on the ground truth (so the data hold the stops a working
 head makes), later rounds with the head of the previous round braking (DAgger: the states the head's
-own errors lead to). The label of a frame is whether the ground-truth corridor holds a hazard at the
+own errors lead to). The label of a frame is whether the ground-truth corridor (the scorer's stopping
+corridor, or with ``label_margin_m`` one that much wider than the vehicle) holds a hazard at the
 step a command computed from it acts (:func:`brake_labels`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,13 +89,16 @@ class BrakeRecorder:
     """
 
     def __init__(self, policy, perception: str, head: BrakeHead | None = None, perception_config: str | None = None,
-                 brake: float = -1.0, layout: int = 2, config=None, memory=None) -> None:  # fmt: skip
+                 brake: float = -1.0, layout: int = 2, config=None, memory=None,
+                 label_margin_m: float | None = None) -> None:  # fmt: skip
         from offroad_sim.envs.segmentation_obs import resolve_segmenter
         from offroad_sim.traversability import DEFAULT_CONFIG
 
         self.policy, self.head, self.brake = policy, head, brake
         self.layout = head.net.layout if head is not None else layout
         self.config, self.memory = config or DEFAULT_CONFIG, memory
+        self.label_margin_m = label_margin_m
+        self.truth = None
         self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
         self.segmenter = resolve_segmenter(perception, perception_config)
         self.frames: list[dict[str, np.ndarray]] = []
@@ -113,6 +118,12 @@ class BrakeRecorder:
         )
         if self.head is not None:
             self.head.reset()
+        if self.label_margin_m is not None:
+            from offroad_sim.envs.ground_truth import GroundTruth
+            from offroad_sim.vehicle import CORRIDOR
+
+            corridor = dataclasses.replace(CORRIDOR, margin_m=self.label_margin_m)
+            self.truth = GroundTruth(env.unwrapped.world, corridor)
         self.frames, self.hazard, self.distance = [], [], []
 
     def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
@@ -122,12 +133,16 @@ class BrakeRecorder:
         action = self.policy.act(self.builder.observe(seg, obs))
         x = self.inputs.observe(seg, obs, env.unwrapped.sensed.depth)
         self.frames.append(x)
-        self.hazard.append(bool(info["hazard_ahead"]))
-        self.distance.append(float(info["hazard_distance_m"]))
+        hazard, distance = bool(info["hazard_ahead"]), float(info["hazard_distance_m"])
+        if self.truth is not None:  # the label's own corridor, narrower or wider than the scorer's
+            status = self.truth.corridor_status(info["x"], info["y"], info["yaw"], info["speed_mps"])
+            hazard, distance = status.hazard, status.hazard_distance_m
+        self.hazard.append(hazard)
+        self.distance.append(distance)
         if self.head is not None:
             self.head.step(x)
             action[1] = self.head.command(action[1])
-        elif info["hazard_ahead"]:
+        elif hazard:
             action[1] = min(float(action[1]), self.brake)
         return action
 
@@ -149,6 +164,7 @@ def record_job(job: dict[str, Any]) -> dict[str, Any]:
     driver = BrakeRecorder(
         worker_policy(job["policy"]), job["perception"], head, job.get("perception_config"),
         layout=job.get("layout", 2), config=stack.traversability(), memory=stack.memory(),
+        label_margin_m=job.get("label_margin_m"),
     )  # fmt: skip
     rec = drive_entry(env, driver, job)
     inputs = {k: np.stack([f[k] for f in driver.frames]) for k in driver.frames[0]}
@@ -382,6 +398,7 @@ class BrakeTrainConfig:
     camera_px: int = 128
     seed: int = 0
     layout: int = 2
+    label_margin_m: float | None = None
     head: BrakeHeadConfig = BrakeHeadConfig()
     stop_patience_s: float = 4.0
     command: str = ""
@@ -392,6 +409,9 @@ class BrakeTrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise InputError(f"--{name}: expected a whole number >= {lo}, got {v!r}")
+        m = self.label_margin_m
+        if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= 1.0):
+            raise InputError(f"--label-margin: expected null or a margin in [0, 1] m, got {m!r}")
         if self.layout not in LAYOUTS:
             raise InputError(f"--layout: expected one of {', '.join(map(str, LAYOUTS))}, got {self.layout!r}")
         a, b = self.seeds
@@ -467,7 +487,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     for k in range(cfg.rounds):
         path = out / "frames" / f"round_{k}.npz"
         jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
-                 "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout,
+                 "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout, "label_margin_m": cfg.label_margin_m,
                  "stop_patience_s": cfg.stop_patience_s}
                 for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
         if not path.exists():
@@ -495,7 +515,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m,
                     "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)

@@ -179,7 +179,7 @@ def test_resume_after_kill_9_loses_nothing_and_duplicates_nothing(tmp_path):
     deadline = time.time() + 120
     while (
         time.time() < deadline
-        and len([p for p in (run / "shards").glob("*.parquet") if ".events." not in p.name]) < 2
+        and len([p for p in (run / "shards").glob("[!.]*.parquet") if ".events." not in p.name]) < 2
     ):
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)  # the main process and its worker

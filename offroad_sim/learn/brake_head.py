@@ -58,7 +58,7 @@ LAYOUTS = (1, 2, 3)  # 1, 2: BrakeNet's (image crops; 1 is the first head's); 3:
 IMAGE_KEYS = ("labels", "confidence", "depth", "speed")  # the inputs of layouts 1 and 2
 GRID_KEYS = ("grid", "speed", "yaw_rate")  # the inputs of layout 3
 GRID_CHANNELS = ("non_traversable", "traversable", "unconfident", "raised", "evidence")
-EVIDENCE_SCALE = 6.0  # the hazard memory's default cap on a cell's evidence [frames]
+EVIDENCE_SCALE = float(DEFAULT_HAZARD_MEMORY.max_evidence)  # the default cap on a cell's evidence [frames]
 
 
 @dataclass(frozen=True)
@@ -346,13 +346,8 @@ class GridBrakeNet(nn.Module):
     def __init__(self, nx: int, ny: int, cell_m: float = 0.2, y_min_m: float = -3.0,
                  camera: tuple = (128, 128, 60.0, 12.0, 1.6), channels: int = 16) -> None:  # fmt: skip
         super().__init__()
-        self.nx, self.ny, self.cell_m, self.y_min_m, self.channels = (
-            int(nx),
-            int(ny),
-            float(cell_m),
-            float(y_min_m),
-            channels,
-        )
+        self.nx, self.ny, self.channels = int(nx), int(ny), channels
+        self.cell_m, self.y_min_m = float(cell_m), float(y_min_m)
         self.camera = tuple(float(c) for c in camera)
         x = (torch.arange(self.nx, dtype=torch.float32) + 0.5) * self.cell_m
         y = self.y_min_m + (torch.arange(self.ny, dtype=torch.float32) + 0.5) * self.cell_m

@@ -410,3 +410,19 @@ def test_the_label_margin_sets_the_corridor_the_labels_and_the_teacher_use(tmp_p
     out = tmp_path / "o"
     assert main(["train-brake", "--label-margin", "2", "--out", str(out)]) == 2
     assert "--label-margin" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_policy_stack_key_names_its_brake_head_weights_and_settings(tmp_path):
+    from offroad_sim.rollout.stack import Stack
+
+    folder = constant_policy(tmp_path / "p", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    key = lambda: Stack("s", "oracle", policy=str(folder)).key  # noqa: E731
+    plain = key()
+    with_head(folder, 0.5, on=0.6, off=0.4)
+    headed = key()
+    meta = json.loads((folder / META_FILE).read_text())
+    (folder / META_FILE).write_text(json.dumps({**meta, "brake_head": {**meta["brake_head"], "on": 0.7}}))
+    retuned = key()
+    save_net(fixed_net(128, 0.2), folder / "brake_head.pt")
+    retrained = key()
+    assert len({plain, headed, retuned, retrained}) == 4  # the same model.zip each time

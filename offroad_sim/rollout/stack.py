@@ -156,6 +156,11 @@ class Stack:
             del out["policy"], out["shield"]
         else:  # the weights, not only the path: a policy retrained in place is another stack
             out["policy_sha256"] = _policy_digest(self.policy)
+            head = _brake_head_identity(self.policy)
+            if (
+                head is not None
+            ):  # and its brake head: weights and settings (folders without one keep their keys)
+                out["brake_head"] = head
         return out
 
     @property
@@ -221,6 +226,23 @@ def _policy_digest(policy: str | None) -> str | None:
     if not path.is_file():
         return None
     return file_digest(path)
+
+
+def _brake_head_identity(policy: str | None) -> dict[str, Any] | None:
+    """A policy folder's brake head as it drives: ``policy.json``'s ``brake_head`` section and the
+    SHA-256 (16 hex digits) of the weights file it names; None without one (or without a readable
+    ``policy.json``: loading the policy reports that)."""
+    if policy is None:
+        return None
+    folder = policy_dir(policy)
+    try:
+        head = json.loads((folder / "policy.json").read_text()).get("brake_head")
+    except (OSError, ValueError, AttributeError):
+        return None
+    if not isinstance(head, dict):
+        return None
+    weights = folder / str(head.get("file", "brake_head.pt"))
+    return {"settings": head, "sha256": file_digest(weights) if weights.is_file() else None}
 
 
 def _is_count_of_sigmas(value: Any) -> bool:

@@ -27,6 +27,8 @@ def data_dir(name: str) -> Path:
 
 DEFAULT_POLICY = "policy_default"  # folder of the shipped policy under policies/
 POLICY_MODEL_FILE = "model.zip"  # the stable-baselines3 save in a policy folder
+POLICY_META_FILE = "policy.json"  # what a policy folder holds and how it was made
+POLICY_HEAD_FILE = "brake_head.pt"  # a learned brake head's weights (``policy.json``'s ``brake_head.file``)
 
 
 def policy_dir(path_or_default: str | Path) -> Path:

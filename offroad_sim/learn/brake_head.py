@@ -45,11 +45,12 @@ from offroad_sim.classes import NUM_CLASSES
 from offroad_sim.control.hazard_memory import DEFAULT_HAZARD_MEMORY, HazardMemory, HazardMemoryConfig
 from offroad_sim.errors import InputError
 from offroad_sim.io import atomic_write
+from offroad_sim.resources import POLICY_HEAD_FILE
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.hazard import near_field_hazard
 from offroad_sim.vehicle import CORRIDOR
 
-HEAD_FILE = "brake_head.pt"
+HEAD_FILE = POLICY_HEAD_FILE
 FRAMES = 2  # label maps the head sees, the newest last
 ROW_FROM = 0.25  # the crop: rows from this fraction of the image height to the bottom
 COL_FROM, COL_TO = 0.125, 0.875  # columns between these fractions of the width (the corridor's band)

@@ -483,7 +483,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     out = Path(cfg.out)
     t0 = time.time()
     before = _earlier_runs(out)
-    parts, rounds = [], []
+    parts, rounds, fitted = [], [], False
     for k in range(cfg.rounds):
         path = out / "frames" / f"round_{k}.npz"
         jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
@@ -519,15 +519,17 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
                     "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)
+        fitted = True
         write_json(fit_path, rounds[-1])  # after the head: a round with a record has its head written
-    _record_driving(out, rounds)
+    if not fitted:  # a fit writes every round's driving into policy.json; a resume with none does not
+        _record_driving(out, rounds)
     plot_rounds(out, rounds)
     return {"out": str(out), "rounds": rounds}
 
 
 def _record_driving(out: Path, rounds: list[dict[str, Any]]) -> None:
-    """Adds each round's ``driving`` to ``policy.json``'s ``brake_training.rounds`` (a resumed run
-    that fits nothing new still records how its rounds drove)."""
+    """Adds each round's ``driving`` to ``policy.json``'s ``brake_training.rounds`` (for a resumed run
+    that fits nothing new, so that it still records how its rounds drove)."""
     import json
 
     from offroad_sim.learn.policy import META_FILE

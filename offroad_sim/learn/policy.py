@@ -36,12 +36,12 @@ from offroad_sim.errors import InputError
 from offroad_sim.io import temp_sibling, write_json
 from offroad_sim.learn.brake_head import BrakeHead, BrakeHeadConfig, make_inputs
 from offroad_sim.perception.runtime.segmenter import Segmentation, start_episode
-from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
+from offroad_sim.resources import POLICY_META_FILE, POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.stack import Stack, register_driver
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 
 MODEL_FILE = POLICY_MODEL_FILE
-META_FILE = "policy.json"
+META_FILE = POLICY_META_FILE
 ALGORITHMS = ("ppo", "recurrent_ppo", "sac")
 RECURRENT = ("recurrent_ppo",)  # algorithms whose policy carries a state (an LSTM) through an episode
 POLICY_FORMAT = 1

@@ -34,7 +34,7 @@ from offroad_sim.perception.runtime.resolve import (
     module_digest,
     perception_identity,
 )
-from offroad_sim.resources import POLICY_MODEL_FILE, policy_dir
+from offroad_sim.resources import POLICY_HEAD_FILE, POLICY_META_FILE, POLICY_MODEL_FILE, policy_dir
 from offroad_sim.rollout.driver import Driver
 from offroad_sim.rollout.pilot import PilotDriver
 from offroad_sim.sensors.rig import DEFAULT_RIG, MEASURED, Rig, RigError, load_rig
@@ -236,12 +236,12 @@ def _brake_head_identity(policy: str | None) -> dict[str, Any] | None:
         return None
     folder = policy_dir(policy)
     try:
-        head = json.loads((folder / "policy.json").read_text()).get("brake_head")
+        head = json.loads((folder / POLICY_META_FILE).read_text()).get("brake_head")
     except (OSError, ValueError, AttributeError):
         return None
     if not isinstance(head, dict):
         return None
-    weights = folder / str(head.get("file", "brake_head.pt"))
+    weights = folder / str(head.get("file", POLICY_HEAD_FILE))
     return {"settings": head, "sha256": file_digest(weights) if weights.is_file() else None}
 
 

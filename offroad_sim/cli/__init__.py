@@ -539,6 +539,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="the label's corridor: the vehicle's width plus M metres each side (default: the scorer's "
         "stopping corridor, 0.3 m); a narrower one does not teach braking for what the vehicle passes",
     )  # fmt: skip
+    p.add_argument(
+        "--label-latch", action="store_true",
+        help="a brake once justified stays the label (and the teacher's brake) while its hazard stays ahead "
+        "in the corridor, which shrinks as the vehicle slows (default: the corridor of each step's speed)",
+    )  # fmt: skip
     p.add_argument("--on", type=float, default=0.5, help="brake at a hazard probability of at least this")
     p.add_argument("--off", type=float, default=0.3, help="release below this")
     p.add_argument(

@@ -5,7 +5,10 @@ Round 0 records with a teacher that brakes on the ground truth (so the data hold
 head makes), later rounds with the head of the previous round braking (DAgger: the states the head's
 own errors lead to). The label of a frame is whether the ground-truth corridor (the scorer's stopping
 corridor, or with ``label_margin_m`` one that much wider than the vehicle) holds a hazard at the
-step a command computed from it acts (:func:`brake_labels`).
+step a command computed from it acts (:func:`brake_labels`). With ``label_latch`` a brake once
+justified stays the target while that hazard stays ahead in the corridor of its length at any speed
+(the stopping corridor shrinks as the vehicle slows, and a head trained on it releases in front of the
+rock it braked for); the teacher brakes the same way.
 """
 
 from __future__ import annotations
@@ -50,12 +53,16 @@ class BrakeFrames:
         hazard: (N,) bool, the scorer's ``hazard_ahead`` at the state observed.
         distance_m: (N,) float32, ground-truth distance to the nearest hazard in the corridor [m] (inf).
         episode: (N,) int32 episode index.
+        ahead_m: (N,) float32, distance to the nearest hazard in the label's corridor at its longest
+            (``MAX_CORRIDOR_M``, any speed) [m] (inf), which :func:`brake_labels`' latch follows; None
+            in frames recorded before it was kept.
     """
 
     inputs: dict[str, np.ndarray]
     hazard: np.ndarray
     distance_m: np.ndarray
     episode: np.ndarray
+    ahead_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.hazard)
@@ -63,12 +70,15 @@ class BrakeFrames:
     @classmethod
     def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
         parts = [p for p in parts if len(p)]
+        ahead = None if any(p.ahead_m is None for p in parts) else np.concatenate([p.ahead_m for p in parts])
         return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in parts[0].inputs},
                    np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
-                   renumber_episodes([p.episode for p in parts]))  # fmt: skip
+                   renumber_episodes([p.episode for p in parts]), ahead)  # fmt: skip
 
     def save(self, path: str | Path) -> Path:
         arrays = {f"in_{k}": v for k, v in self.inputs.items()}
+        if self.ahead_m is not None:
+            arrays["ahead_m"] = self.ahead_m
         return atomic_write(path, lambda p: np.savez_compressed(
             p.open("wb"), hazard=self.hazard, distance_m=self.distance_m, episode=self.episode, **arrays))  # fmt: skip
 
@@ -76,7 +86,28 @@ class BrakeFrames:
     def load(cls, path: str | Path) -> BrakeFrames:
         with np.load(path) as z:
             inputs = {k[3:]: z[k] for k in z.files if k.startswith("in_")}
-            return cls(inputs, z["hazard"], z["distance_m"], z["episode"])
+            ahead = z["ahead_m"] if "ahead_m" in z.files else None
+            return cls(inputs, z["hazard"], z["distance_m"], z["episode"], ahead)
+
+
+# A latched target follows its hazard while the distance to the nearest one ahead grows by at most
+# this between steps (sampling of the corridor, 0.1 m, and the vehicle's pitch) [m].
+LATCH_TOLERANCE_M = 0.3
+
+
+def latch(justified: np.ndarray, ahead_m: np.ndarray) -> np.ndarray:
+    """One episode's latched brake: on where ``justified`` is, and after it while the nearest hazard
+    ahead (``ahead_m`` [m] per step, inf for none) is the one braked for, i.e. its distance has not
+    grown by more than ``LATCH_TOLERANCE_M`` since the step before (it left the corridor, or another
+    one further on is now nearest: off)."""
+    out = np.asarray(justified, bool).copy()
+    held = -math.inf  # the distance followed [m]; -inf: nothing latched
+    for t in range(len(out)):
+        d = float(ahead_m[t])
+        if not out[t] and d <= held + LATCH_TOLERANCE_M:
+            out[t] = True
+        held = d if out[t] and math.isfinite(d) else -math.inf
+    return out
 
 
 class BrakeRecorder:
@@ -90,20 +121,21 @@ class BrakeRecorder:
 
     def __init__(self, policy, perception: str, head: BrakeHead | None = None, perception_config: str | None = None,
                  brake: float = -1.0, layout: int = 2, config=None, memory=None,
-                 label_margin_m: float | None = None) -> None:  # fmt: skip
+                 label_margin_m: float | None = None, label_latch: bool = False) -> None:  # fmt: skip
         from offroad_sim.envs.segmentation_obs import resolve_segmenter
         from offroad_sim.traversability import DEFAULT_CONFIG
 
         self.policy, self.head, self.brake = policy, head, brake
         self.layout = head.net.layout if head is not None else layout
         self.config, self.memory = config or DEFAULT_CONFIG, memory
-        self.label_margin_m = label_margin_m
+        self.label_margin_m, self.label_latch = label_margin_m, label_latch
         self.truth = None
         self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
         self.segmenter = resolve_segmenter(perception, perception_config)
         self.frames: list[dict[str, np.ndarray]] = []
         self.hazard: list[bool] = []
         self.distance: list[float] = []
+        self.ahead: list[float] = []
 
     def reset(self, env) -> None:
         from offroad_sim.envs.segmentation_obs import PolicyObservation, check_dict_space
@@ -118,13 +150,13 @@ class BrakeRecorder:
         )
         if self.head is not None:
             self.head.reset()
-        if self.label_margin_m is not None:
-            from offroad_sim.envs.ground_truth import GroundTruth
-            from offroad_sim.vehicle import CORRIDOR
+        from offroad_sim.envs.ground_truth import GroundTruth
+        from offroad_sim.vehicle import CORRIDOR
 
-            corridor = dataclasses.replace(CORRIDOR, margin_m=self.label_margin_m)
-            self.truth = GroundTruth(env.unwrapped.world, corridor)
-        self.frames, self.hazard, self.distance = [], [], []
+        margin = CORRIDOR.margin_m if self.label_margin_m is None else self.label_margin_m
+        self.truth = GroundTruth(env.unwrapped.world, dataclasses.replace(CORRIDOR, margin_m=margin))
+        self.frames, self.hazard, self.distance, self.ahead = [], [], [], []
+        self.braking = False
 
     def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         from offroad_sim.envs.segmentation_obs import segment
@@ -133,17 +165,26 @@ class BrakeRecorder:
         action = self.policy.act(self.builder.observe(seg, obs))
         x = self.inputs.observe(seg, obs, env.unwrapped.sensed.depth)
         self.frames.append(x)
+        from offroad_sim.envs.ground_truth import MAX_CORRIDOR_M
+
         hazard, distance = bool(info["hazard_ahead"]), float(info["hazard_distance_m"])
-        if self.truth is not None:  # the label's own corridor, narrower or wider than the scorer's
-            status = self.truth.corridor_status(info["x"], info["y"], info["yaw"], info["speed_mps"])
+        pose = (info["x"], info["y"], info["yaw"], info["speed_mps"])
+        if self.label_margin_m is not None:  # the label's own corridor, narrower or wider than the scorer's
+            status = self.truth.corridor_status(*pose)
             hazard, distance = status.hazard, status.hazard_distance_m
+        ahead = self.truth.corridor_status(*pose, length_m=MAX_CORRIDOR_M).hazard_distance_m
+        brake = hazard  # the teacher's; with the latch it holds while the hazard braked for stays ahead
+        if self.label_latch and self.braking and not hazard:
+            brake = bool(latch(np.array([True, False]), np.array([self.ahead[-1], ahead]))[1])
         self.hazard.append(hazard)
         self.distance.append(distance)
+        self.ahead.append(ahead)
         if self.head is not None:
             self.head.step(x)
             action[1] = self.head.command(action[1])
-        elif hazard:
+        elif brake:
             action[1] = min(float(action[1]), self.brake)
+        self.braking = brake
         return action
 
 
@@ -164,12 +205,12 @@ def record_job(job: dict[str, Any]) -> dict[str, Any]:
     driver = BrakeRecorder(
         worker_policy(job["policy"]), job["perception"], head, job.get("perception_config"),
         layout=job.get("layout", 2), config=stack.traversability(), memory=stack.memory(),
-        label_margin_m=job.get("label_margin_m"),
+        label_margin_m=job.get("label_margin_m"), label_latch=bool(job.get("label_latch", False)),
     )  # fmt: skip
     rec = drive_entry(env, driver, job)
     inputs = {k: np.stack([f[k] for f in driver.frames]) for k in driver.frames[0]}
     return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
-            "score": rec.score}  # fmt: skip
+            "ahead_m": np.array(driver.ahead, np.float32), "score": rec.score}  # fmt: skip
 
 
 def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[BrakeFrames, list[dict]]:
@@ -179,7 +220,7 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
         RuntimeError: a job failed (its error is in the message).
     """
     results = run_in_order(record_job, jobs, workers, desc, "brake frames")
-    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32))
+    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32), r["ahead_m"])
              for r in results]  # fmt: skip
     return BrakeFrames.concat(parts), [r["score"] for r in results]
 
@@ -293,11 +334,20 @@ def lead_steps(latency_ms: float, control_dt_s: float) -> int:
     return int(math.floor(latency_ms / 1000.0 / control_dt_s + 1e-9))
 
 
-def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
+def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False) -> np.ndarray:
     """The head's target per frame: whether a brake commanded now would be judged justified, i.e. the
     corridor holds a hazard at step ``t + lead`` or ``t + lead + 1`` of the same episode (an
     episode's last value stands for the steps past its end). A hazard that lasts one step before the
-    command acts is no reason to brake."""
+    command acts is no reason to brake. ``latched``: and after such a frame while its hazard stays
+    ahead at step ``t + lead`` (:func:`latch`).
+
+    Raises:
+        InputError: ``latched`` on frames recorded without ``ahead_m``.
+    """
+    if latched and frames.ahead_m is None:
+        raise InputError(
+            "latched brake labels: these frames were recorded without ahead_m; record them again"
+        )
     out = np.zeros(len(frames), bool)
     for ep in np.unique(frames.episode):
         idx = np.flatnonzero(frames.episode == ep)
@@ -305,13 +355,15 @@ def brake_labels(frames: BrakeFrames, lead: int) -> np.ndarray:
         n = len(h)
         at = np.minimum(np.arange(n) + lead, n - 1)
         out[idx] = h[at] | h[np.minimum(at + 1, n - 1)]
+        if latched:
+            out[idx] = latch(out[idx], frames.ahead_m[idx][at])
     return out
 
 
 def fit(
     frames: BrakeFrames, *, camera: tuple = (128, 128, 60.0, 12.0, 1.6), lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
     weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | GridBrakeNet | None = None,
-    progress: bool = True, layout: int = 2,
+    progress: bool = True, layout: int = 2, latched: bool = False,
 ) -> tuple[BrakeNet | GridBrakeNet, list[dict[str, Any]]]:  # fmt: skip
     """Trains a :class:`BrakeNet` (``layout`` 1, 2) or :class:`GridBrakeNet` (3) on ``frames`` against :func:`brake_labels` (binary cross-entropy,
     positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
@@ -321,7 +373,7 @@ def fit(
     0.9, 0.95]}``, with ``"kept": True`` on the epoch returned."""
     from tqdm import tqdm
 
-    target = brake_labels(frames, lead)
+    target = brake_labels(frames, lead, latched)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     episodes = np.unique(frames.episode)
@@ -399,6 +451,7 @@ class BrakeTrainConfig:
     seed: int = 0
     layout: int = 2
     label_margin_m: float | None = None
+    label_latch: bool = False
     head: BrakeHeadConfig = BrakeHeadConfig()
     stop_patience_s: float = 4.0
     command: str = ""
@@ -488,7 +541,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         path = out / "frames" / f"round_{k}.npz"
         jobs = [{**entry, "policy": cfg.policy, "perception": cfg.perception, "rig": cfg.rig,
                  "perception_config": cfg.perception_config, "camera_px": cfg.camera_px, "head": None if k == 0 else str(out), "head_config": cfg.head.to_dict(), "layout": cfg.layout, "label_margin_m": cfg.label_margin_m,
-                 "stop_patience_s": cfg.stop_patience_s}
+                 "label_latch": cfg.label_latch, "stop_patience_s": cfg.stop_patience_s}
                 for entry in demo_entries(mix, cfg.seeds, cfg.episodes, cfg.seed + k)]  # fmt: skip
         if not path.exists():
             frames, scores = record_frames(jobs, cfg.workers, f"brake frames round {k}")
@@ -507,15 +560,15 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         data = BrakeFrames.concat(parts)
         net, history = fit(
             data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress,
-            layout=cfg.layout,
+            layout=cfg.layout, latched=cfg.label_latch,
         )  # fmt: skip
-        rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead).mean()),
+        rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead, cfg.label_latch).mean()),
                        "layout": net.layout, "history": history, "driving": driving})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch,
                     "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)

@@ -27,7 +27,7 @@ from offroad_sim.learn.brake_head import (
     load_net,
     save_net,
 )
-from offroad_sim.learn.brake_training import BrakeFrames, fit
+from offroad_sim.learn.brake_training import BrakeFrames, brake_labels, fit
 from offroad_sim.learn.policy import META_FILE, PolicyDriver, PolicyError, load_policy
 from offroad_sim.perception.runtime.segmenter import Segmentation
 from offroad_sim.rollout import run_driver
@@ -357,13 +357,18 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     out = tmp_path / "grid"
     assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
                  "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "1", "--workers", "1",
-                 "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--out", str(out)]) == 0  # fmt: skip
+                 "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--label-latch", "--out", str(out)]) == 0  # fmt: skip
     teacher = BrakeFrames.load(out / "frames" / "round_0.npz")
     assert set(teacher.inputs) == {"grid", "speed", "yaw_rate"} and teacher.hazard.any()
-    assert teacher.inputs["grid"][teacher.hazard, 4].max() >= 3  # the hazard frames hold remembered evidence
+    assert teacher.ahead_m is not None and np.isfinite(teacher.ahead_m[teacher.hazard]).all()
+    braking = brake_labels(teacher, 0, latched=True)  # the latched teacher stopped before its 4 m corridor
+    assert (
+        braking.sum() > teacher.hazard.sum() and teacher.inputs["grid"][braking, 4].max() >= 3
+    )  # remembered
     assert set(BrakeFrames.load(out / "frames" / "round_1.npz").inputs) == {"grid", "speed", "yaw_rate"}
     meta = json.loads((out / META_FILE).read_text())
     assert [r["layout"] for r in meta["brake_training"]["rounds"]] == [3, 3]
+    assert meta["brake_training"]["label_latch"] is True
     teacher_drove = meta["brake_training"]["rounds"][0]["driving"]
     assert teacher_drove["hazard_episodes"] == 1 and teacher_drove["hazard_stops"] == 1  # the teacher stopped
     assert (out / "rounds.png").stat().st_size > 0
@@ -410,6 +415,47 @@ def test_the_label_margin_sets_the_corridor_the_labels_and_the_teacher_use(tmp_p
     out = tmp_path / "o"
     assert main(["train-brake", "--label-margin", "2", "--out", str(out)]) == 2
     assert "--label-margin" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_latch_follows_the_hazard_braked_for_and_lets_go_when_it_leaves():
+    from offroad_sim.learn.brake_training import LATCH_TOLERANCE_M, latch
+
+    inf = math.inf
+    justified = np.array([0, 1, 1, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], bool)
+    ahead = np.array([9, 8, 7, 6.5, 6.5, inf, 5, 4, 9, 3, 3, 3, 3 + 2 * LATCH_TOLERANCE_M])
+    # 3-4 follow the rock (nearer, then standing), 5 it left the corridor; 8 a farther one is nearest;
+    # 12 the distance jumped by more than the tolerance (another hazard)
+    expected = np.array([0, 1, 1, 1, 1, 0, 0, 1, 0, 0, 0, 1, 0], bool)
+    assert (latch(justified, ahead) == expected).all()
+    assert (latch(np.array([1, 0], bool), np.array([inf, 5.0])) == [True, False]).all()  # nothing to follow
+    frames = BrakeFrames(
+        {"speed": np.zeros((len(ahead), 1), np.float32)}, justified, ahead, np.zeros(len(ahead), np.int32)
+    )
+    with pytest.raises(InputError, match="ahead_m"):
+        brake_labels(frames, 0, latched=True)
+    assert (brake_labels(frames, 0)[:-1] == justified[:-1] | justified[1:]).all()  # this step's or the next's
+
+
+def test_the_latched_teacher_brakes_to_a_standstill_without_releasing_in_front_of_the_rock(tmp_path):
+    from offroad_sim.learn.brake_training import record_job
+
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    job = {"scenario": "rock_on_trail", "seed": 30002, "case": None, "policy": str(base), "perception": "oracle",
+           "rig": "zed2i", "camera_px": 64, "head": None, "head_config": {}, "layout": 3, "stop_patience_s": 2.0}  # fmt: skip
+    final = {}
+    for latched in (False, True):
+        rec = record_job({**job, "label_latch": latched})
+        n = len(rec["hazard"])
+        frames = BrakeFrames(
+            rec["inputs"], rec["hazard"], rec["distance_m"], np.zeros(n, np.int32), rec["ahead_m"]
+        )
+        assert rec["score"]["collisions"] == 0
+        first = int(np.argmax(rec["hazard"]))
+        assert not rec["hazard"][first:].all()  # the stopping corridor loses the rock while slowing
+        assert not brake_labels(frames, 1)[first:].all()  # and so does the plain label
+        assert brake_labels(frames, 1, latched=True)[first:].all()  # the latched one holds to the end
+        final[latched] = float(rec["ahead_m"][-1])
+    assert final[True] > final[False]  # the latched teacher did not release: it stopped further away
 
 
 def test_a_policy_stack_key_names_its_brake_head_weights_and_settings(tmp_path):

@@ -426,8 +426,13 @@ def test_the_latch_follows_the_hazard_braked_for_and_lets_go_when_it_leaves():
     # 3-4 follow the rock (nearer, then standing), 5 it left the corridor; 8 a farther one is nearest;
     # 12 the distance jumped by more than the tolerance (another hazard)
     expected = np.array([0, 1, 1, 1, 1, 0, 0, 1, 0, 0, 0, 1, 0], bool)
-    assert (latch(justified, ahead) == expected).all()
-    assert (latch(np.array([1, 0], bool), np.array([inf, 5.0])) == [True, False]).all()  # nothing to follow
+    moving = np.full(len(ahead), 5.0)
+    assert (latch(justified, ahead, moving) == expected).all()
+    assert (
+        latch(np.array([1, 0], bool), np.array([inf, 5.0]), moving[:2]) == [True, False]
+    ).all()  # nothing to follow
+    stopped = np.array([5.0, 5.0, 5.0, 0.0, 0.0])  # at a standstill the corridor of the moment decides
+    assert (latch(justified[:5], ahead[:5], stopped) == [False, True, True, False, False]).all()
     frames = BrakeFrames(
         {"speed": np.zeros((len(ahead), 1), np.float32)}, justified, ahead, np.zeros(len(ahead), np.int32)
     )

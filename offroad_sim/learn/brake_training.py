@@ -6,9 +6,11 @@ head makes), later rounds with the head of the previous round braking (DAgger: t
 own errors lead to). The label of a frame is whether the ground-truth corridor (the scorer's stopping
 corridor, or with ``label_margin_m`` one that much wider than the vehicle) holds a hazard at the
 step a command computed from it acts (:func:`brake_labels`). With ``label_latch`` a brake once
-justified stays the target while that hazard stays ahead in the corridor of its length at any speed
-(the stopping corridor shrinks as the vehicle slows, and a head trained on it releases in front of the
-rock it braked for); the teacher brakes the same way.
+justified stays the target while that hazard stays ahead and the vehicle has not yet stopped (the
+stopping corridor shrinks as the vehicle slows, and a head trained on it released in front of the
+rock it braked for at 4 m/s and braked again too late); the teacher brakes the same way. At a
+standstill the corridor of the moment decides again: the vehicle creeps on until the hazard is in
+its shortest corridor, or drives on past one it can steer around.
 """
 
 from __future__ import annotations
@@ -93,18 +95,22 @@ class BrakeFrames:
 # A latched target follows its hazard while the distance to the nearest one ahead grows by at most
 # this between steps (sampling of the corridor, 0.1 m, and the vehicle's pitch) [m].
 LATCH_TOLERANCE_M = 0.3
+# ... and while the measured speed is at least this: from a standstill, the shortest corridor (4 m)
+# holds a stop many times over [m/s].
+LATCH_MIN_SPEED_MPS = 0.3
 
 
-def latch(justified: np.ndarray, ahead_m: np.ndarray) -> np.ndarray:
-    """One episode's latched brake: on where ``justified`` is, and after it while the nearest hazard
-    ahead (``ahead_m`` [m] per step, inf for none) is the one braked for, i.e. its distance has not
-    grown by more than ``LATCH_TOLERANCE_M`` since the step before (it left the corridor, or another
-    one further on is now nearest: off)."""
+def latch(justified: np.ndarray, ahead_m: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
+    """One episode's latched brake: on where ``justified`` is, and after it while the vehicle moves
+    (``speed_mps`` >= ``LATCH_MIN_SPEED_MPS``) and the nearest hazard ahead (``ahead_m`` [m] per
+    step, inf for none) is the one braked for, i.e. its distance has not grown by more than
+    ``LATCH_TOLERANCE_M`` since the step before (it left the corridor, or another one further on is
+    now nearest: off)."""
     out = np.asarray(justified, bool).copy()
     held = -math.inf  # the distance followed [m]; -inf: nothing latched
     for t in range(len(out)):
         d = float(ahead_m[t])
-        if not out[t] and d <= held + LATCH_TOLERANCE_M:
+        if not out[t] and d <= held + LATCH_TOLERANCE_M and speed_mps[t] >= LATCH_MIN_SPEED_MPS:
             out[t] = True
         held = d if out[t] and math.isfinite(d) else -math.inf
     return out
@@ -173,9 +179,10 @@ class BrakeRecorder:
             status = self.truth.corridor_status(*pose)
             hazard, distance = status.hazard, status.hazard_distance_m
         ahead = self.truth.corridor_status(*pose, length_m=MAX_CORRIDOR_M).hazard_distance_m
-        brake = hazard  # the teacher's; with the latch it holds while the hazard braked for stays ahead
+        brake = hazard  # the teacher's; with the latch it holds as the labels' does (:func:`latch`)
         if self.label_latch and self.braking and not hazard:
-            brake = bool(latch(np.array([True, False]), np.array([self.ahead[-1], ahead]))[1])
+            speed = np.array([math.inf, float(np.ravel(x["speed"])[0])])
+            brake = bool(latch(np.array([True, False]), np.array([self.ahead[-1], ahead]), speed)[1])
         self.hazard.append(hazard)
         self.distance.append(distance)
         self.ahead.append(ahead)
@@ -339,7 +346,8 @@ def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False) -> np.nd
     corridor holds a hazard at step ``t + lead`` or ``t + lead + 1`` of the same episode (an
     episode's last value stands for the steps past its end). A hazard that lasts one step before the
     command acts is no reason to brake. ``latched``: and after such a frame while its hazard stays
-    ahead at step ``t + lead`` (:func:`latch`).
+    ahead and the vehicle moves at step ``t + lead`` (:func:`latch`, on the measured speed the head
+    reads).
 
     Raises:
         InputError: ``latched`` on frames recorded without ``ahead_m``.
@@ -356,7 +364,7 @@ def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False) -> np.nd
         at = np.minimum(np.arange(n) + lead, n - 1)
         out[idx] = h[at] | h[np.minimum(at + 1, n - 1)]
         if latched:
-            out[idx] = latch(out[idx], frames.ahead_m[idx][at])
+            out[idx] = latch(out[idx], frames.ahead_m[idx][at], frames.inputs["speed"][idx].reshape(n)[at])
     return out
 
 

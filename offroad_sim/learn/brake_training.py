@@ -55,9 +55,9 @@ class BrakeFrames:
         hazard: (N,) bool, the scorer's ``hazard_ahead`` at the state observed.
         distance_m: (N,) float32, ground-truth distance to the nearest hazard in the corridor [m] (inf).
         episode: (N,) int32 episode index.
-        ahead_m: (N,) float32, distance to the nearest hazard in the label's corridor at its longest
-            (``MAX_CORRIDOR_M``, any speed) [m] (inf), which :func:`brake_labels`' latch follows; None
-            in frames recorded before it was kept.
+        ahead_m: (N,) float32, distance to the nearest hazard in the latch's corridor (``LATCH_MARGIN_M``
+            each side, ``MAX_CORRIDOR_M`` long) [m] (inf), which :func:`brake_labels`' latch follows;
+            None in frames recorded before it was kept.
     """
 
     inputs: dict[str, np.ndarray]
@@ -95,6 +95,10 @@ class BrakeFrames:
 # A latched target follows its hazard while the distance to the nearest one ahead grows by at most
 # this between steps (sampling of the corridor, 0.1 m, and the vehicle's pitch) [m].
 LATCH_TOLERANCE_M = 0.3
+# ... in a corridor this much wider than the vehicle each side, MAX_CORRIDOR_M long: a hazard braked
+# for at the corridor's edge drifts out of it and back as the heading wanders (a rock 5 m ahead moves
+# 0.26 m sideways per 3 deg), and a head that releases then sees it again too late [m].
+LATCH_MARGIN_M = 1.0
 # ... and while the measured speed is at least this: from a standstill, the shortest corridor (4 m)
 # holds a stop many times over [m/s].
 LATCH_MIN_SPEED_MPS = 0.3
@@ -161,6 +165,7 @@ class BrakeRecorder:
 
         margin = CORRIDOR.margin_m if self.label_margin_m is None else self.label_margin_m
         self.truth = GroundTruth(env.unwrapped.world, dataclasses.replace(CORRIDOR, margin_m=margin))
+        self.follow = GroundTruth(env.unwrapped.world, dataclasses.replace(CORRIDOR, margin_m=LATCH_MARGIN_M))
         self.frames, self.hazard, self.distance, self.ahead = [], [], [], []
         self.braking = False
 
@@ -178,7 +183,7 @@ class BrakeRecorder:
         if self.label_margin_m is not None:  # the label's own corridor, narrower or wider than the scorer's
             status = self.truth.corridor_status(*pose)
             hazard, distance = status.hazard, status.hazard_distance_m
-        ahead = self.truth.corridor_status(*pose, length_m=MAX_CORRIDOR_M).hazard_distance_m
+        ahead = self.follow.corridor_status(*pose, length_m=MAX_CORRIDOR_M).hazard_distance_m
         brake = hazard  # the teacher's; with the latch it holds as the labels' does (:func:`latch`)
         if self.label_latch and self.braking and not hazard:
             speed = np.array([math.inf, float(np.ravel(x["speed"])[0])])
@@ -577,6 +582,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch,
+                    "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
                     "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)

@@ -455,6 +455,7 @@ def test_the_latched_teacher_brakes_to_a_standstill_without_releasing_in_front_o
             rec["inputs"], rec["hazard"], rec["distance_m"], np.zeros(n, np.int32), rec["ahead_m"]
         )
         assert rec["score"]["collisions"] == 0
+        assert (rec["ahead_m"] <= rec["distance_m"]).all()  # the latch's corridor: wider and longer
         first = int(np.argmax(rec["hazard"]))
         assert not rec["hazard"][first:].all()  # the stopping corridor loses the rock while slowing
         assert not brake_labels(frames, 1)[first:].all()  # and so does the plain label

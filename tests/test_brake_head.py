@@ -290,6 +290,17 @@ def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_a_latched_resume_refuses_frames_recorded_without_the_latch_distance(tmp_path, capsys):
+    out = tmp_path / "o"
+    old = BrakeFrames({"speed": np.zeros((3, 1), np.float32)}, np.zeros(3, bool), np.full(3, np.inf, np.float32),
+                      np.zeros(3, np.int32))  # fmt: skip
+    old.save(out / "frames" / "round_0.npz")
+    assert main(["train-brake", "--label-latch", "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "round_0.npz" in err and "ahead_m" in err and "--label-latch" in err
+    assert sorted(p.name for p in (out / "frames").iterdir()) == ["round_0.npz"]  # nothing written
+
+
 def test_grid_inputs_put_a_rock_on_the_ground_and_remember_it_below_the_image():
     env = dict_env("rock_on_trail", px=64)
     obs, info = env.reset(seed=30001)

@@ -562,6 +562,8 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             frames.save(path)
             write_json(path.with_suffix(".scores.json"), scores)
         parts.append(BrakeFrames.load(path))
+        if cfg.label_latch and parts[-1].ahead_m is None:
+            raise InputError(f"--label-latch: {path} has no ahead_m (recorded without it); use another --out")
         driving = round_driving(jobs, json.loads(path.with_suffix(".scores.json").read_text()))
         fit_path = path.with_suffix(".fit.json")
         if fit_path.exists() or (out / "frames" / f"round_{k + 1}.npz").exists():

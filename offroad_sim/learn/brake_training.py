@@ -114,10 +114,17 @@ def latch(justified: np.ndarray, ahead_m: np.ndarray, speed_mps: np.ndarray) -> 
     held = -math.inf  # the distance followed [m]; -inf: nothing latched
     for t in range(len(out)):
         d = float(ahead_m[t])
-        if not out[t] and d <= held + LATCH_TOLERANCE_M and speed_mps[t] >= LATCH_MIN_SPEED_MPS:
+        if not out[t] and latch_holds(held, d, float(speed_mps[t])):
             out[t] = True
         held = d if out[t] and math.isfinite(d) else -math.inf
     return out
+
+
+def latch_holds(held_m: float, ahead_m: float, speed_mps: float) -> bool:
+    """One step of :func:`latch` after a latched one that followed a hazard ``held_m`` ahead [m]
+    (-inf: none): whether the nearest hazard, now ``ahead_m`` ahead, is still it and the vehicle
+    still moves at ``speed_mps``."""
+    return ahead_m <= held_m + LATCH_TOLERANCE_M and speed_mps >= LATCH_MIN_SPEED_MPS
 
 
 class BrakeRecorder:
@@ -139,7 +146,7 @@ class BrakeRecorder:
         self.layout = head.net.layout if head is not None else layout
         self.config, self.memory = config or DEFAULT_CONFIG, memory
         self.label_margin_m, self.label_latch = label_margin_m, label_latch
-        self.truth = None
+        self.truth = self.follow = None
         self.name = f"brake-recorder/{perception}/{'head' if head else 'teacher'}"
         self.segmenter = resolve_segmenter(perception, perception_config)
         self.frames: list[dict[str, np.ndarray]] = []
@@ -160,12 +167,14 @@ class BrakeRecorder:
         )
         if self.head is not None:
             self.head.reset()
-        from offroad_sim.envs.ground_truth import GroundTruth
+        from offroad_sim.envs.ground_truth import MAX_CORRIDOR_M, GroundTruth
         from offroad_sim.vehicle import CORRIDOR
 
-        margin = CORRIDOR.margin_m if self.label_margin_m is None else self.label_margin_m
-        self.truth = GroundTruth(env.unwrapped.world, dataclasses.replace(CORRIDOR, margin_m=margin))
-        self.follow = GroundTruth(env.unwrapped.world, dataclasses.replace(CORRIDOR, margin_m=LATCH_MARGIN_M))
+        world = env.unwrapped.world
+        if self.label_margin_m is not None:  # the label's own corridor (else the scorer's, in info)
+            self.truth = GroundTruth(world, dataclasses.replace(CORRIDOR, margin_m=self.label_margin_m))
+        self.follow = GroundTruth(world, dataclasses.replace(CORRIDOR, margin_m=LATCH_MARGIN_M))
+        self.follow_length_m = MAX_CORRIDOR_M
         self.frames, self.hazard, self.distance, self.ahead = [], [], [], []
         self.braking = False
 
@@ -176,18 +185,16 @@ class BrakeRecorder:
         action = self.policy.act(self.builder.observe(seg, obs))
         x = self.inputs.observe(seg, obs, env.unwrapped.sensed.depth)
         self.frames.append(x)
-        from offroad_sim.envs.ground_truth import MAX_CORRIDOR_M
-
         hazard, distance = bool(info["hazard_ahead"]), float(info["hazard_distance_m"])
         pose = (info["x"], info["y"], info["yaw"], info["speed_mps"])
         if self.label_margin_m is not None:  # the label's own corridor, narrower or wider than the scorer's
             status = self.truth.corridor_status(*pose)
             hazard, distance = status.hazard, status.hazard_distance_m
-        ahead = self.follow.corridor_status(*pose, length_m=MAX_CORRIDOR_M).hazard_distance_m
-        brake = hazard  # the teacher's; with the latch it holds as the labels' does (:func:`latch`)
-        if self.label_latch and self.braking and not hazard:
-            speed = np.array([math.inf, float(np.ravel(x["speed"])[0])])
-            brake = bool(latch(np.array([True, False]), np.array([self.ahead[-1], ahead]), speed)[1])
+        ahead = self.follow.corridor_status(*pose, length_m=self.follow_length_m).hazard_distance_m
+        brake = hazard or (  # the teacher's; with the latch it holds as the labels' does (:func:`latch`)
+            self.label_latch and self.braking and math.isfinite(self.ahead[-1])
+            and latch_holds(self.ahead[-1], ahead, float(x["speed"][0]))
+        )  # fmt: skip
         self.hazard.append(hazard)
         self.distance.append(distance)
         self.ahead.append(ahead)

@@ -156,10 +156,9 @@ class Stack:
             del out["policy"], out["shield"]
         else:  # the weights, not only the path: a policy retrained in place is another stack
             out["policy_sha256"] = _policy_digest(self.policy)
+            # and its brake head, weights and settings (folders without one keep their keys)
             head = _brake_head_identity(self.policy)
-            if (
-                head is not None
-            ):  # and its brake head: weights and settings (folders without one keep their keys)
+            if head is not None:
                 out["brake_head"] = head
         return out
 

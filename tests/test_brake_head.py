@@ -78,6 +78,8 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"on": 0.6, "caution": 0.7}, "brake_head.caution"),
         ({"caution": True}, "brake_head.caution"),
         ({"max_speed_mps": 0.5}, "brake_head.max_speed_mps"),
+        ({"over_speed_command": -0.1}, "brake_head.over_speed_command"),
+        ({"over_speed_command": 0.2}, "brake_head.over_speed_command"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -127,6 +129,12 @@ def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():
     assert limited.command(0.7) == 0.7
     limited.step(inputs_of(speed=5.1))
     assert limited.coasting and limited.command(0.7) == 0.0  # above the limit: coast
+    dragging = BrakeHead(net, BrakeHeadConfig(on=0.8, off=0.5, max_speed_mps=5.0, over_speed_command=-0.08))
+    dragging.step(inputs_of(speed=5.1))
+    assert dragging.command(0.7) == -0.08  # a light drag
+    assert dragging.command(-0.5) == -0.5  # the policy's own brake stands
+    dragging.step(inputs_of(speed=4.9))
+    assert dragging.command(0.7) == 0.7
 
 
 def test_the_net_sees_the_point_the_depth_puts_in_each_pixel():
@@ -290,14 +298,15 @@ def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_a_latched_resume_refuses_frames_recorded_without_the_latch_distance(tmp_path, capsys):
+@pytest.mark.parametrize(("flag", "field"), [("--label-latch", "ahead_m"), ("--label-path", "path_m")])
+def test_a_resume_refuses_frames_recorded_without_what_its_labels_need(tmp_path, capsys, flag, field):
     out = tmp_path / "o"
     old = BrakeFrames({"speed": np.zeros((3, 1), np.float32)}, np.zeros(3, bool), np.full(3, np.inf, np.float32),
                       np.zeros(3, np.int32))  # fmt: skip
     old.save(out / "frames" / "round_0.npz")
-    assert main(["train-brake", "--label-latch", "--resume", "--out", str(out)]) == 2
+    assert main(["train-brake", flag, "--resume", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "round_0.npz" in err and "ahead_m" in err and "--label-latch" in err
+    assert "round_0.npz" in err and field in err and flag in err
     assert sorted(p.name for p in (out / "frames").iterdir()) == ["round_0.npz"]  # nothing written
 
 
@@ -368,10 +377,13 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     out = tmp_path / "grid"
     assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
                  "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "1", "--workers", "1",
-                 "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--label-latch", "--out", str(out)]) == 0  # fmt: skip
+                 "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--label-latch", "--label-path",
+                 "--out", str(out)]) == 0  # fmt: skip
     teacher = BrakeFrames.load(out / "frames" / "round_0.npz")
     assert set(teacher.inputs) == {"grid", "speed", "yaw_rate"} and teacher.hazard.any()
     assert teacher.ahead_m is not None and np.isfinite(teacher.ahead_m[teacher.hazard]).all()
+    # driving straight at the rock, the driven corridor finds it as the straight one does
+    assert teacher.path_m is not None and np.isfinite(teacher.path_m[teacher.hazard]).mean() > 0.9
     braking = brake_labels(teacher, 0, latched=True)  # the latched teacher stopped before its 4 m corridor
     assert (
         braking.sum() > teacher.hazard.sum() and teacher.inputs["grid"][braking, 4].max() >= 3
@@ -379,7 +391,7 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     assert set(BrakeFrames.load(out / "frames" / "round_1.npz").inputs) == {"grid", "speed", "yaw_rate"}
     meta = json.loads((out / META_FILE).read_text())
     assert [r["layout"] for r in meta["brake_training"]["rounds"]] == [3, 3]
-    assert meta["brake_training"]["label_latch"] is True
+    assert meta["brake_training"]["label_latch"] is True and meta["brake_training"]["label_path"] is True
     teacher_drove = meta["brake_training"]["rounds"][0]["driving"]
     assert teacher_drove["hazard_episodes"] == 1 and teacher_drove["hazard_stops"] == 1  # the teacher stopped
     assert (out / "rounds.png").stat().st_size > 0
@@ -489,3 +501,38 @@ def test_a_policy_stack_key_names_its_brake_head_weights_and_settings(tmp_path):
     save_net(fixed_net(128, 0.2), folder / "brake_head.pt")
     retrained = key()
     assert len({plain, headed, retuned, retrained}) == 4  # the same model.zip each time
+
+
+def test_the_driven_corridor_follows_the_poses_and_is_the_straight_one_without_them():
+    from offroad_sim.envs.ground_truth import GroundTruth
+    from tests.worlds import make_world, rock
+
+    gt = GroundTruth(make_world(props=(rock(0.0, 0.0), rock(8.0, 3.0))))
+    x0 = -10.0
+    straight = gt.corridor_status(x0, 0.0, 0.0, 0.0, length_m=15.0).hazard_distance_m
+    assert 7.0 < straight < 9.0  # the rock on the line, its near edge ahead of the bumper
+    one = gt.driven_hazard_distance(np.array([x0]), np.array([0.0]), np.array([0.0]), 15.0)
+    assert one == straight  # no poses ahead: straight on, the scorer's corridor
+    # a lane change to y = 3 m that passes the first rock: the straight corridor hits it, the path does
+    # not (within 8 m of the bumper), and finds the second rock on its new line instead
+    xs = np.arange(x0, 12.0, 0.5)
+    ys = 3.0 / (1.0 + np.exp(-(xs + 6.0) / 0.8))
+    yaws = np.arctan(np.gradient(ys, xs))
+    swerve = gt.driven_hazard_distance(xs, ys, yaws, 15.0)
+    assert math.isinf(gt.driven_hazard_distance(xs, ys, yaws, 8.0)) and swerve > 12.0
+    # standing still (repeated poses) adds no length: the corridor goes straight on from the stop
+    still = gt.driven_hazard_distance(np.full(5, x0), np.zeros(5), np.zeros(5), 15.0)
+    assert still == straight
+
+
+def test_path_labels_come_from_the_driven_corridor_and_need_it_recorded():
+    inf = math.inf
+    hazard = np.array([0, 1, 1, 0, 0], bool)  # the straight corridor's
+    path = np.array([inf, inf, 6.0, 5.0, inf], np.float32)  # the driven one's
+    frames = BrakeFrames({"speed": np.zeros((5, 1), np.float32)}, hazard, np.full(5, inf, np.float32),
+                         np.zeros(5, np.int32))  # fmt: skip
+    with pytest.raises(InputError, match="path_m"):
+        brake_labels(frames, 0, path=True)
+    frames.path_m = path
+    assert (brake_labels(frames, 0, path=True) == [False, True, True, True, False]).all()  # now or next step
+    assert (brake_labels(frames, 0) == [True, True, True, False, False]).all()

@@ -544,6 +544,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="a brake once justified stays the label (and the teacher's brake) while its hazard stays ahead "
         "in the corridor, which shrinks as the vehicle slows (default: the corridor of each step's speed)",
     )  # fmt: skip
+    p.add_argument(
+        "--label-path", action="store_true",
+        help="the label's corridor follows the path the vehicle then drove (swept by its front bumper, "
+        "straight on past the episode's end or a stop) instead of the straight one the scorer tests",
+    )  # fmt: skip
     p.add_argument("--on", type=float, default=0.5, help="brake at a hazard probability of at least this")
     p.add_argument("--off", type=float, default=0.3, help="release below this")
     p.add_argument(
@@ -561,6 +566,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-speed", type=float, default=None, help="coast above this speed [m/s] (the head's limit)"
     )
+    p.add_argument(
+        "--over-speed-command", type=float, default=0.0, metavar="TB",
+        help="throttle_brake at most above --max-speed: 0 coasts (default), a value in (-0.1, 0) drags "
+        "the brakes lightly, less than the scorer counts as braking",
+    )  # fmt: skip
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

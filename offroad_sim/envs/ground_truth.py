@@ -77,6 +77,37 @@ class GroundTruth:
         kinds = sorted(first, key=first.get)
         return CorridorStatus(bool(len(rows)), distance, length, tuple(kinds))
 
+    def driven_hazard_distance(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, length_m: float) -> float:
+        """The corridor along a driven path instead of the straight one: from the front bumper of
+        the first of the poses ``(x, y, yaw)`` [m, rad] (the rear axle's, in driving order), the strip
+        the bumper sweeps (the corridor's width) as the vehicle follows them, continued straight
+        along the last heading; the distance along it to the nearest blocked cell within
+        ``length_m`` [m] (at most ``MAX_CORRIDOR_M``), inf if none."""
+        length = min(float(length_m), MAX_CORRIDOR_M)
+        yaw = np.unwrap(np.asarray(yaw, float))
+        front = self.corridor.front_offset_m
+        bx = np.asarray(x, float) + front * np.cos(yaw)
+        by = np.asarray(y, float) + front * np.sin(yaw)
+        seg = np.hypot(np.diff(bx), np.diff(by))
+        moved = np.concatenate([[True], seg > 1e-6])  # poses where the bumper stood still add nothing
+        s = np.concatenate([[0.0], np.cumsum(seg)])[moved]  # the bumper track's arc length [m]
+        bx, by, yaw = bx[moved], by[moved], yaw[moved]
+        n = min(int(np.searchsorted(s, length)) + 1, len(s))  # up to the first pose at or past length
+        bx, by, yaw, s = bx[:n], by[:n], yaw[:n], s[:n]
+        at = np.arange(0.0, length + SAMPLE_M / 2, SAMPLE_M)
+        on = at <= s[-1]
+        px, py, pyaw = np.interp(at[on], s, bx), np.interp(at[on], s, by), np.interp(at[on], s, yaw)
+        rest = at[~on] - s[-1]  # beyond the last pose: straight on
+        px = np.concatenate([px, bx[-1] + rest * math.cos(yaw[-1])])
+        py = np.concatenate([py, by[-1] + rest * math.sin(yaw[-1])])
+        pyaw = np.concatenate([pyaw, np.full(len(rest), yaw[-1])])
+        lateral = self._cy[0]  # the corridor's cross-section [m]
+        wx = px[:, None] - np.sin(pyaw)[:, None] * lateral[None, :]
+        wy = py[:, None] + np.cos(pyaw)[:, None] * lateral[None, :]
+        r, c = self.world.raster_index(wx, wy)
+        rows = np.flatnonzero(self.world.blocked[r, c].any(axis=1))
+        return float(at[rows[0]]) if len(rows) else math.inf
+
     def footprint_blocked(self, x: float, y: float, yaw: float) -> bool:
         """Whether any part of the vehicle's ground footprint stands on a blocked cell."""
         wx, wy = self._to_world(x, y, yaw, self._fx, self._fy)

@@ -11,7 +11,8 @@ becomes ``brake`` (full braking); it is released after ``release_steps`` steps b
 ``caution`` set, a step at or above it (and below braking) caps the command at 0: the vehicle coasts
 and slows where the head is unsure, which shortens the corridor it must see, and a coast is no
 braking onset (:mod:`offroad_sim.envs.scoring`). With ``max_speed_mps`` set, it coasts above that
-speed: the speed limit the head's range allows.
+speed (or, with ``over_speed_command`` below 0, drags the brakes lightly): the speed limit the head's
+range allows.
 
 Layout 3 (:class:`GridBrakeNet`, :class:`GridInputs`) reads, instead of the image crops, the ground
 the pilot's hazard test sees: this frame's labelled and raised pixels binned on a 0.2 m grid 15 m
@@ -48,7 +49,7 @@ from offroad_sim.io import atomic_write
 from offroad_sim.resources import POLICY_HEAD_FILE
 from offroad_sim.traversability import DEFAULT_CONFIG, TraversabilityConfig
 from offroad_sim.traversability.hazard import near_field_hazard
-from offroad_sim.vehicle import CORRIDOR
+from offroad_sim.vehicle import BRAKE_COMMAND_THRESHOLD, CORRIDOR
 
 HEAD_FILE = POLICY_HEAD_FILE
 FRAMES = 2  # label maps the head sees, the newest last
@@ -76,6 +77,10 @@ class BrakeHeadConfig:
         max_speed_mps: coast above this speed [m/s]; None: no limit. The head sees a hazard from a
             range, and a stop from speed v needs about ``v * latency + v**2 / (2 * decel)``: above
             the speed whose stop fits in that range it brakes too late, whatever it sees.
+        over_speed_command: the ``throttle_brake`` command at most above ``max_speed_mps``: 0 coasts
+            (downhill the vehicle still gains speed); a value in (``BRAKE_COMMAND_THRESHOLD`` = -0.1,
+            0) drags the brakes lightly (-0.08: about 0.6 m/s^2 on flat ground), less than the
+            scorer counts as braking, about what a real vehicle's engine braking gives.
         file: the network's weights beside ``policy.json``.
     """
 
@@ -86,6 +91,7 @@ class BrakeHeadConfig:
     brake: float = -1.0
     caution: float | None = None
     max_speed_mps: float | None = None
+    over_speed_command: float = 0.0
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -113,6 +119,11 @@ class BrakeHeadConfig:
         m = self.max_speed_mps
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 1.0 <= m <= 30.0):
             raise InputError(f"brake_head.max_speed_mps: expected null or a speed in [1, 30] m/s, got {m!r}")
+        o = self.over_speed_command
+        if isinstance(o, bool) or not isinstance(o, (int, float)) or not BRAKE_COMMAND_THRESHOLD < o <= 0.0:
+            raise InputError(  # at the threshold itself float32 rounding makes it a brake
+                f"brake_head.over_speed_command: expected a command in ({BRAKE_COMMAND_THRESHOLD:g}, 0], got {o!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -446,7 +457,7 @@ class BrakeHead:
 
     def __init__(self, net: BrakeNet | GridBrakeNet, config: BrakeHeadConfig) -> None:
         self.net, self.config = net, config
-        self.braking = self.coasting = False
+        self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
         self._above = self._below = 0
 
@@ -456,7 +467,7 @@ class BrakeHead:
         return cls(load_net(Path(folder) / config.file), config)
 
     def reset(self) -> None:
-        self.braking = self.coasting = False
+        self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
         self._above = self._below = 0
 
@@ -485,14 +496,18 @@ class BrakeHead:
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
         too_fast = c.max_speed_mps is not None and float(inputs["speed"][0]) > c.max_speed_mps
+        self.over_speed = not self.braking and too_fast
         self.coasting = not self.braking and (too_fast or (c.caution is not None and p >= c.caution))
         return self.braking
 
     def command(self, throttle_brake: float) -> float:
-        """The policy's ``throttle_brake`` after the last :meth:`step`: ``brake`` while braking, at most 0
-        while coasting (unsure, or above ``max_speed_mps``), unchanged otherwise."""
+        """The policy's ``throttle_brake`` after the last :meth:`step`: ``brake`` while braking, at most
+        ``over_speed_command`` above ``max_speed_mps``, at most 0 while coasting (unsure), unchanged
+        otherwise."""
         if self.braking:
             return min(float(throttle_brake), self.config.brake)
+        if self.over_speed:
+            return min(float(throttle_brake), self.config.over_speed_command)
         if self.coasting:
             return min(float(throttle_brake), 0.0)
         return float(throttle_brake)

@@ -10,7 +10,10 @@ justified stays the target while that hazard stays ahead and the vehicle has not
 stopping corridor shrinks as the vehicle slows, and a head trained on it released in front of the
 rock it braked for at 4 m/s and braked again too late); the teacher brakes the same way. At a
 standstill the corridor of the moment decides again: the vehicle creeps on until the hazard is in
-its shortest corridor, or drives on past one it can steer around.
+its shortest corridor, or drives on past one it can steer around. With ``label_path`` the label's
+corridor is the one swept along the path the vehicle then drove (known once the episode is over;
+the teacher still brakes on the straight one), so a hazard the vehicle steers past is no reason to
+brake and one the path runs into is, straight ahead or not.
 """
 
 from __future__ import annotations
@@ -58,6 +61,10 @@ class BrakeFrames:
         ahead_m: (N,) float32, distance to the nearest hazard in the latch's corridor (``LATCH_MARGIN_M``
             each side, ``MAX_CORRIDOR_M`` long) [m] (inf), which :func:`brake_labels`' latch follows;
             None in frames recorded before it was kept.
+        path_m: (N,) float32, distance along the path the vehicle then drove to the nearest hazard in
+            the label's corridor swept along it, within the stopping length of the step's speed [m]
+            (inf: none; :meth:`~offroad_sim.envs.ground_truth.GroundTruth.driven_hazard_distance`);
+            None in frames recorded before it was kept.
     """
 
     inputs: dict[str, np.ndarray]
@@ -65,6 +72,7 @@ class BrakeFrames:
     distance_m: np.ndarray
     episode: np.ndarray
     ahead_m: np.ndarray | None = None
+    path_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.hazard)
@@ -72,15 +80,20 @@ class BrakeFrames:
     @classmethod
     def concat(cls, parts: list[BrakeFrames]) -> BrakeFrames:
         parts = [p for p in parts if len(p)]
-        ahead = None if any(p.ahead_m is None for p in parts) else np.concatenate([p.ahead_m for p in parts])
+
+        def joined(name: str) -> np.ndarray | None:  # an optional array: only if every part has it
+            got = [getattr(p, name) for p in parts]
+            return None if any(g is None for g in got) else np.concatenate(got)
+
         return cls({k: np.concatenate([p.inputs[k] for p in parts]) for k in parts[0].inputs},
                    np.concatenate([p.hazard for p in parts]), np.concatenate([p.distance_m for p in parts]),
-                   renumber_episodes([p.episode for p in parts]), ahead)  # fmt: skip
+                   renumber_episodes([p.episode for p in parts]), joined("ahead_m"), joined("path_m"))  # fmt: skip
 
     def save(self, path: str | Path) -> Path:
         arrays = {f"in_{k}": v for k, v in self.inputs.items()}
-        if self.ahead_m is not None:
-            arrays["ahead_m"] = self.ahead_m
+        for name in ("ahead_m", "path_m"):
+            if getattr(self, name) is not None:
+                arrays[name] = getattr(self, name)
         return atomic_write(path, lambda p: np.savez_compressed(
             p.open("wb"), hazard=self.hazard, distance_m=self.distance_m, episode=self.episode, **arrays))  # fmt: skip
 
@@ -88,8 +101,8 @@ class BrakeFrames:
     def load(cls, path: str | Path) -> BrakeFrames:
         with np.load(path) as z:
             inputs = {k[3:]: z[k] for k in z.files if k.startswith("in_")}
-            ahead = z["ahead_m"] if "ahead_m" in z.files else None
-            return cls(inputs, z["hazard"], z["distance_m"], z["episode"], ahead)
+            optional = {k: z[k] if k in z.files else None for k in ("ahead_m", "path_m")}
+            return cls(inputs, z["hazard"], z["distance_m"], z["episode"], **optional)
 
 
 # A latched target follows its hazard while the distance to the nearest one ahead grows by at most
@@ -171,11 +184,12 @@ class BrakeRecorder:
         from offroad_sim.vehicle import CORRIDOR
 
         world = env.unwrapped.world
-        if self.label_margin_m is not None:  # the label's own corridor (else the scorer's, in info)
-            self.truth = GroundTruth(world, dataclasses.replace(CORRIDOR, margin_m=self.label_margin_m))
+        # the label's own corridor (else the scorer's, in info); also the width of the path's
+        self.truth = GroundTruth(world, dataclasses.replace(CORRIDOR, margin_m=self.label_margin_m)
+                                 if self.label_margin_m is not None else CORRIDOR)  # fmt: skip
         self.follow = GroundTruth(world, dataclasses.replace(CORRIDOR, margin_m=LATCH_MARGIN_M))
         self.follow_length_m = MAX_CORRIDOR_M
-        self.frames, self.hazard, self.distance, self.ahead = [], [], [], []
+        self.frames, self.hazard, self.distance, self.ahead, self.poses = [], [], [], [], []
         self.braking = False
 
     def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
@@ -198,6 +212,7 @@ class BrakeRecorder:
         self.hazard.append(hazard)
         self.distance.append(distance)
         self.ahead.append(ahead)
+        self.poses.append(pose)
         if self.head is not None:
             self.head.step(x)
             action[1] = self.head.command(action[1])
@@ -205,6 +220,15 @@ class BrakeRecorder:
             action[1] = min(float(action[1]), self.brake)
         self.braking = brake
         return action
+
+    def path_distances(self) -> np.ndarray:
+        """After the episode: per step, the distance along the path then driven to the nearest
+        hazard in the label's corridor swept along it, within the stopping length of the step's
+        speed [m] (inf: none; :attr:`BrakeFrames.path_m`)."""
+        poses = np.asarray(self.poses, float).reshape(-1, 4)
+        x, y, yaw, v = poses.T
+        return np.array([self.truth.driven_hazard_distance(x[t:], y[t:], yaw[t:], self.truth.corridor.length_m(v[t]))
+                         for t in range(len(poses))], np.float32)  # fmt: skip
 
 
 def record_job(job: dict[str, Any]) -> dict[str, Any]:
@@ -229,7 +253,7 @@ def record_job(job: dict[str, Any]) -> dict[str, Any]:
     rec = drive_entry(env, driver, job)
     inputs = {k: np.stack([f[k] for f in driver.frames]) for k in driver.frames[0]}
     return {"inputs": inputs, "hazard": np.array(driver.hazard), "distance_m": np.array(driver.distance, np.float32),
-            "ahead_m": np.array(driver.ahead, np.float32), "score": rec.score}  # fmt: skip
+            "ahead_m": np.array(driver.ahead, np.float32), "path_m": driver.path_distances(), "score": rec.score}  # fmt: skip
 
 
 def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[BrakeFrames, list[dict]]:
@@ -239,8 +263,8 @@ def record_frames(jobs: list[dict[str, Any]], workers: int, desc: str) -> tuple[
         RuntimeError: a job failed (its error is in the message).
     """
     results = run_in_order(record_job, jobs, workers, desc, "brake frames")
-    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32), r["ahead_m"])
-             for r in results]  # fmt: skip
+    parts = [BrakeFrames(r["inputs"], r["hazard"], r["distance_m"], np.zeros(len(r["hazard"]), np.int32), r["ahead_m"],
+                         r["path_m"]) for r in results]  # fmt: skip
     return BrakeFrames.concat(parts), [r["score"] for r in results]
 
 
@@ -353,25 +377,26 @@ def lead_steps(latency_ms: float, control_dt_s: float) -> int:
     return int(math.floor(latency_ms / 1000.0 / control_dt_s + 1e-9))
 
 
-def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False) -> np.ndarray:
+def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False, path: bool = False) -> np.ndarray:
     """The head's target per frame: whether a brake commanded now would be judged justified, i.e. the
     corridor holds a hazard at step ``t + lead`` or ``t + lead + 1`` of the same episode (an
     episode's last value stands for the steps past its end). A hazard that lasts one step before the
     command acts is no reason to brake. ``latched``: and after such a frame while its hazard stays
     ahead and the vehicle moves at step ``t + lead`` (:func:`latch`, on the measured speed the head
-    reads).
+    reads). ``path``: the corridor is the one swept along the path the vehicle then drove
+    (:attr:`BrakeFrames.path_m`) instead of the straight one the scorer tests.
 
     Raises:
-        InputError: ``latched`` on frames recorded without ``ahead_m``.
+        InputError: ``latched`` on frames recorded without ``ahead_m``, ``path`` without ``path_m``.
     """
-    if latched and frames.ahead_m is None:
-        raise InputError(
-            "latched brake labels: these frames were recorded without ahead_m; record them again"
-        )
+    for wanted, name in ((latched, "ahead_m"), (path, "path_m")):
+        if wanted and getattr(frames, name) is None:
+            raise InputError(f"brake labels: these frames were recorded without {name}; record them again")
+    hazard = np.isfinite(frames.path_m) if path else frames.hazard
     out = np.zeros(len(frames), bool)
     for ep in np.unique(frames.episode):
         idx = np.flatnonzero(frames.episode == ep)
-        h = frames.hazard[idx]
+        h = hazard[idx]
         n = len(h)
         at = np.minimum(np.arange(n) + lead, n - 1)
         out[idx] = h[at] | h[np.minimum(at + 1, n - 1)]
@@ -383,7 +408,7 @@ def brake_labels(frames: BrakeFrames, lead: int, latched: bool = False) -> np.nd
 def fit(
     frames: BrakeFrames, *, camera: tuple = (128, 128, 60.0, 12.0, 1.6), lead: int = 0, epochs: int = 8, batch_size: int = 128, lr: float = 1e-3,
     weight_decay: float = 1e-4, val_fraction: float = 0.15, seed: int = 0, net: BrakeNet | GridBrakeNet | None = None,
-    progress: bool = True, layout: int = 2, latched: bool = False,
+    progress: bool = True, layout: int = 2, latched: bool = False, path: bool = False,
 ) -> tuple[BrakeNet | GridBrakeNet, list[dict[str, Any]]]:  # fmt: skip
     """Trains a :class:`BrakeNet` (``layout`` 1, 2) or :class:`GridBrakeNet` (3) on ``frames`` against :func:`brake_labels` (binary cross-entropy,
     positives weighed by the class ratio; each batch mirrored left-right at random, the corridor's
@@ -393,7 +418,7 @@ def fit(
     0.9, 0.95]}``, with ``"kept": True`` on the epoch returned."""
     from tqdm import tqdm
 
-    target = brake_labels(frames, lead, latched)
+    target = brake_labels(frames, lead, latched, path)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     episodes = np.unique(frames.episode)
@@ -472,6 +497,7 @@ class BrakeTrainConfig:
     layout: int = 2
     label_margin_m: float | None = None
     label_latch: bool = False
+    label_path: bool = False
     head: BrakeHeadConfig = BrakeHeadConfig()
     stop_patience_s: float = 4.0
     command: str = ""
@@ -569,8 +595,12 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             frames.save(path)
             write_json(path.with_suffix(".scores.json"), scores)
         parts.append(BrakeFrames.load(path))
-        if cfg.label_latch and parts[-1].ahead_m is None:
-            raise InputError(f"--label-latch: {path} has no ahead_m (recorded without it); use another --out")
+        for wanted, flag, name in (
+            (cfg.label_latch, "--label-latch", "ahead_m"),
+            (cfg.label_path, "--label-path", "path_m"),
+        ):
+            if wanted and getattr(parts[-1], name) is None:
+                raise InputError(f"{flag}: {path} has no {name} (recorded without it); use another --out")
         driving = round_driving(jobs, json.loads(path.with_suffix(".scores.json").read_text()))
         fit_path = path.with_suffix(".fit.json")
         if fit_path.exists() or (out / "frames" / f"round_{k + 1}.npz").exists():
@@ -582,15 +612,16 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         data = BrakeFrames.concat(parts)
         net, history = fit(
             data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress,
-            layout=cfg.layout, latched=cfg.label_latch,
+            layout=cfg.layout, latched=cfg.label_latch, path=cfg.label_path,
         )  # fmt: skip
-        rounds.append({"round": k, "frames": len(data), "target_share": float(brake_labels(data, lead, cfg.label_latch).mean()),
+        share = float(brake_labels(data, lead, cfg.label_latch, cfg.label_path).mean())
+        rounds.append({"round": k, "frames": len(data), "target_share": share,
                        "layout": net.layout, "history": history, "driving": driving})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
                     "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
                     "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip

@@ -120,7 +120,9 @@ def make_segmenter(perception: str, truth: Callable[[], np.ndarray], config: str
         InputError: a bad value, a checkpoint that does not load (CheckpointError), a model file,
             config or entry point that does not (PerceptionError).
     """
-    kind = perception_kind(check_perception(perception, config))
+    kind = perception_kind(perception)
+    if kind != "error_model" or config is not None:  # an error model is checked by loading it, once, below
+        check_perception(perception, config)
     if kind == "oracle":
         return OracleSegmenter(truth)
     if kind == "error_model":

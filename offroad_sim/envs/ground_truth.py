@@ -35,6 +35,18 @@ class CorridorStatus:
     confounders: tuple[str, ...]
 
 
+def first_blocked_m(world: World, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, lateral: np.ndarray,
+                    step_m: float) -> float:  # fmt: skip
+    """Along a centre line sampled every ``step_m`` [m] at ``(x, y)`` with heading ``yaw`` [m, rad],
+    the distance to the first cross-section (points ``lateral`` [m] to its left) that holds a blocked
+    cell [m]; inf if none."""
+    wx = x[:, None] - np.sin(yaw)[:, None] * lateral[None, :]
+    wy = y[:, None] + np.cos(yaw)[:, None] * lateral[None, :]
+    r, c = world.raster_index(wx, wy)
+    rows = np.flatnonzero(world.blocked[r, c].any(axis=1))
+    return float(rows[0] * step_m) if len(rows) else math.inf
+
+
 class GroundTruth:
     """Samples a world's ``blocked`` and ``confounder_mask`` rasters around a vehicle pose."""
 
@@ -101,12 +113,9 @@ class GroundTruth:
         px = np.concatenate([px, bx[-1] + rest * math.cos(yaw[-1])])
         py = np.concatenate([py, by[-1] + rest * math.sin(yaw[-1])])
         pyaw = np.concatenate([pyaw, np.full(len(rest), yaw[-1])])
-        lateral = self._cy[0]  # the corridor's cross-section [m]
-        wx = px[:, None] - np.sin(pyaw)[:, None] * lateral[None, :]
-        wy = py[:, None] + np.cos(pyaw)[:, None] * lateral[None, :]
-        r, c = self.world.raster_index(wx, wy)
-        rows = np.flatnonzero(self.world.blocked[r, c].any(axis=1))
-        return float(at[rows[0]]) if len(rows) else math.inf
+        return first_blocked_m(
+            self.world, px, py, pyaw, self._cy[0], SAMPLE_M
+        )  # the corridor's cross-section
 
     def footprint_blocked(self, x: float, y: float, yaw: float) -> bool:
         """Whether any part of the vehicle's ground footprint stands on a blocked cell."""

@@ -35,6 +35,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from offroad_sim.envs.ground_truth import first_blocked_m
 from offroad_sim.envs.trail_nav import COLLISION_PENALTY
 from offroad_sim.errors import InputError
 from offroad_sim.vehicle import CORRIDOR
@@ -78,11 +79,7 @@ def path_hazard_distance(world, x: float, y: float, length_m: float, step_m: flo
     cx, cy = np.interp(s, trail.s, trail.points[:, 0]), np.interp(s, trail.s, trail.points[:, 1])
     yaw = np.interp(s, trail.s, np.unwrap(trail.tangent_yaw))
     offsets = lateral + np.linspace(-CORRIDOR.half_width_m, CORRIDOR.half_width_m, 9)
-    px = cx[:, None] - np.sin(yaw)[:, None] * offsets[None, :]
-    py = cy[:, None] + np.cos(yaw)[:, None] * offsets[None, :]
-    r, c = world.raster_index(px, py)
-    rows = np.flatnonzero(world.blocked[r, c].any(axis=1))
-    return float(rows[0] * step_m) if len(rows) else math.inf
+    return first_blocked_m(world, cx, cy, yaw, offsets, step_m)
 
 
 class StopShapedReward(gym.Wrapper):

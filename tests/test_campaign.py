@@ -23,6 +23,7 @@ from offroad_sim.eval.campaign.runner import RESULT_COLUMNS, read_run
 from offroad_sim.eval.campaign.spec import CampaignError, campaign_from_dict
 from offroad_sim.eval.report import build_report
 from offroad_sim.eval.report.stats import poisson_rate, proportion_difference, rate_ratio, wilson
+from offroad_sim.io import library_versions
 
 TINY = {
     "campaign": "tiny",
@@ -122,8 +123,10 @@ def test_one_and_two_workers_give_the_same_rows_and_the_report_has_every_part(tm
     row = pq.read_table(tmp_path / "one" / "episodes.parquet").to_pylist()[0]
     assert row["stack"] == "oracle" and row["steps"] == 12 and len(row["world_fingerprint"]) == 64
     assert row["package_version"] and row["wall_s"] > 0 and len(row["trajectory_x"]) >= 3
+    assert json.loads(row["libraries"]) == library_versions() and json.loads(row["libraries"])["mujoco"]
 
     summary = build_report(tmp_path / "one", tmp_path / "report")
+    assert summary["provenance"]["libraries"] == [library_versions()]  # one machine: one set
     files = {p.name for p in (tmp_path / "report").iterdir()}
     assert {"report.md", "report.html", "summary.json", "phantom_brakes_per_km.png", "goal_rate.png"} <= files
     assert "phantom_brake_causes.png" in files and "failed_paths.png" in files  # 12 steps: no goal

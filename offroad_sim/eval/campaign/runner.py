@@ -22,7 +22,7 @@ import numpy as np
 from offroad_sim import __version__
 from offroad_sim.errors import InputError
 from offroad_sim.eval.campaign.spec import CampaignSpec
-from offroad_sim.io import atomic_write, is_temporary, write_json
+from offroad_sim.io import atomic_write, is_temporary, library_versions, write_json
 from offroad_sim.rollout import Stack, run_episode, run_jobs
 
 # Episode table columns and their Arrow types (scores as the TraversalScore wrapper gives them).
@@ -42,6 +42,7 @@ EPISODE_COLUMNS = {
     "rig": "string",  # the sensor rig's name (null in runs before rigs: the ideal one)
     "world_fingerprint": "string",
     "package_version": "string",
+    "libraries": "string",  # JSON: the versions of Python and the measuring libraries (io.library_versions; null in older runs)
     "success": "bool",
     "truncated": "bool",
     "termination": "string",
@@ -79,8 +80,9 @@ EVENT_COLUMNS = {
     "what": "string",
     "burst": "bool",
 }
-# Score fields that are driving results (compared across workers and backends; wall time is not).
-RESULT_COLUMNS = tuple(c for c in EPISODE_COLUMNS if c not in ("wall_s",))
+# Score fields that are driving results (compared across workers and backends; wall time and the
+# library versions of the machine that drove it are not).
+RESULT_COLUMNS = tuple(c for c in EPISODE_COLUMNS if c not in ("wall_s", "libraries"))
 
 
 def _arrow_type(kind: str):
@@ -104,7 +106,7 @@ def drive_job(job: dict[str, Any]) -> dict[str, Any]:
         np.r_[np.arange(0, len(rec.trajectory) - 1, TRAJECTORY_STEP), len(rec.trajectory) - 1]
     ]
     return {"score": rec.score, "steps": rec.steps, "events": rec.events, "wall_s": time.perf_counter() - t0,
-            "package_version": __version__, "trajectory": path.astype(np.float32).tolist()}  # fmt: skip
+            "package_version": __version__, "libraries": library_versions(), "trajectory": path.astype(np.float32).tolist()}  # fmt: skip
 
 
 def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dict[str, Any]:
@@ -130,7 +132,8 @@ def _row(spec: CampaignSpec, job: dict[str, Any], result: dict[str, Any]) -> dic
             if key in score and key not in ("phantom_brake_causes", "seed", "scenario", "perception"):
                 row[key] = score[key]
         row["phantom_brake_causes"] = json.dumps(score.get("phantom_brake_causes", {}), sort_keys=True)
-        row.update(steps=result["steps"], wall_s=result["wall_s"], package_version=result["package_version"])
+        row.update(steps=result["steps"], wall_s=result["wall_s"], package_version=result["package_version"],
+                   libraries=json.dumps(result["libraries"], sort_keys=True))  # fmt: skip
         row["trajectory_x"] = [p[0] for p in result["trajectory"]]
         row["trajectory_y"] = [p[1] for p in result["trajectory"]]
     return row

@@ -50,7 +50,9 @@ def _group(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def provenance(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
     """What a table from this run must say: per stack its key and rig, per scenario its world seeds
-    (first, last + 1, count), the package versions, and the date the newest episode was written."""
+    (first, last + 1, count), the package versions, the library versions the episodes were driven
+    with (each distinct set once; none for runs before they were recorded), and the date the newest
+    episode was written."""
     import datetime
 
     stacks: dict[str, dict[str, Any]] = {}
@@ -65,6 +67,7 @@ def provenance(run_dir: Path, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "stacks": stacks,
         "seeds": {k: [min(v), max(v) + 1, len(set(v))] for k, v in seeds.items()},
         "package_versions": sorted({r["package_version"] for r in rows if r.get("package_version")}),
+        "libraries": [json.loads(v) for v in sorted({r["libraries"] for r in rows if r.get("libraries")})],
         "measured": datetime.date.fromtimestamp(newest).isoformat() if newest else None,
     }
 

@@ -80,6 +80,8 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"max_speed_mps": 0.5}, "brake_head.max_speed_mps"),
         ({"over_speed_command": -0.1}, "brake_head.over_speed_command"),
         ({"over_speed_command": 0.2}, "brake_head.over_speed_command"),
+        ({"hold_still_mps": 0.0}, "brake_head.hold_still_mps"),
+        ({"hold_still_mps": "0.3"}, "brake_head.hold_still_mps"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -103,6 +105,26 @@ def test_the_head_brakes_after_confirm_steps_and_releases_after_release_steps():
     assert [at(0.5), at(0.2), at(0.2), at(0.5), at(0.2), at(0.2), at(0.2)] == [True] * 6 + [False]
     head.reset()
     assert not head.braking and at(0.9) is False
+
+
+def test_a_stop_held_at_a_standstill_is_not_released_and_one_in_motion_is():
+    net = fixed_net(32, 0.5)
+    head = BrakeHead(
+        net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=1, release_steps=2, hold_still_mps=0.3)
+    )
+
+    def at(p: float, speed: float) -> bool:
+        set_probability(net, p)
+        return head.step(inputs_of(speed=speed))
+
+    assert at(0.9, 5.0) and at(0.1, 2.0)  # braking; one step below `off` in motion
+    assert [at(0.1, 0.2) for _ in range(10)] == [True] * 10  # standing: the stop holds however low p is
+    assert at(0.1, 0.5) and not at(0.1, 0.6)  # moving again (rolled back downhill, pushed): released
+    plain = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=1, release_steps=2))
+    set_probability(net, 0.9)
+    assert plain.step(inputs_of(speed=5.0))
+    set_probability(net, 0.1)
+    assert [plain.step(inputs_of(speed=0.0)) for _ in range(2)] == [True, False]  # without: released
 
 
 def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():

@@ -12,7 +12,9 @@ becomes ``brake`` (full braking); it is released after ``release_steps`` steps b
 and slows where the head is unsure, which shortens the corridor it must see, and a coast is no
 braking onset (:mod:`offroad_sim.envs.scoring`). With ``max_speed_mps`` set, it coasts above that
 speed (or, with ``over_speed_command`` below 0, drags the brakes lightly): the speed limit the head's
-range allows.
+range allows. With ``hold_still_mps`` set, a stop the head has brought to a standstill is held: at a
+standstill every frame shows the same view, and a rock at the bumper is below it, so a release there
+would rest on no new evidence (the rule the pilot's hazard memory follows, ``min_travel_m``).
 
 Layout 3 (:class:`GridBrakeNet`, :class:`GridInputs`) reads, instead of the image crops, the ground
 the pilot's hazard test sees: this frame's labelled and raised pixels binned on a 0.2 m grid 15 m
@@ -81,6 +83,9 @@ class BrakeHeadConfig:
             (downhill the vehicle still gains speed); a value in (``BRAKE_COMMAND_THRESHOLD`` = -0.1,
             0) drags the brakes lightly (-0.08: about 0.6 m/s^2 on flat ground), less than the
             scorer counts as braking, about what a real vehicle's engine braking gives.
+        hold_still_mps: while braking below this speed [m/s], steps below ``off`` do not count
+            towards the release: a stop brought to a standstill holds (till the episode ends, as the
+            pilot's does); None: release as at any speed.
         file: the network's weights beside ``policy.json``.
     """
 
@@ -92,6 +97,7 @@ class BrakeHeadConfig:
     caution: float | None = None
     max_speed_mps: float | None = None
     over_speed_command: float = 0.0
+    hold_still_mps: float | None = None
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -124,6 +130,10 @@ class BrakeHeadConfig:
             raise InputError(  # at the threshold itself float32 rounding makes it a brake
                 f"brake_head.over_speed_command: expected a command in ({BRAKE_COMMAND_THRESHOLD:g}, 0], got {o!r}"
             )
+
+        h = self.hold_still_mps
+        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float)) or not 0.0 < h <= 2.0):
+            raise InputError(f"brake_head.hold_still_mps: expected null or a speed in (0, 2] m/s, got {h!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -487,7 +497,10 @@ class BrakeHead:
         """Whether to brake this step."""
         p = self.probability = self.net.probability(inputs)
         c = self.config
-        if self.braking:
+        speed = float(inputs["speed"][0])
+        if self.braking and c.hold_still_mps is not None and speed < c.hold_still_mps:
+            self._below = 0  # at a standstill: no new evidence, the stop holds
+        elif self.braking:
             self._below = self._below + 1 if p < c.off else 0
             if self._below >= c.release_steps:
                 self.braking, self._above = False, 0
@@ -495,7 +508,7 @@ class BrakeHead:
             self._above = self._above + 1 if p >= c.on else 0
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
-        too_fast = c.max_speed_mps is not None and float(inputs["speed"][0]) > c.max_speed_mps
+        too_fast = c.max_speed_mps is not None and speed > c.max_speed_mps
         self.over_speed = not self.braking and too_fast
         self.coasting = not self.braking and (too_fast or (c.caution is not None and p >= c.caution))
         return self.braking

@@ -400,7 +400,7 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
                  "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "1", "--workers", "1",
                  "--camera-px", "64", "--rig", "ideal", "--layout", "3", "--label-latch", "--label-path",
-                 "--out", str(out)]) == 0  # fmt: skip
+                 "--hold-still", "0.3", "--out", str(out)]) == 0  # fmt: skip
     teacher = BrakeFrames.load(out / "frames" / "round_0.npz")
     assert set(teacher.inputs) == {"grid", "speed", "yaw_rate"} and teacher.hazard.any()
     assert teacher.ahead_m is not None and np.isfinite(teacher.ahead_m[teacher.hazard]).all()
@@ -418,7 +418,7 @@ def test_train_brake_with_the_grid_layout_records_grids_and_its_head_drives(tmp_
     assert teacher_drove["hazard_episodes"] == 1 and teacher_drove["hazard_stops"] == 1  # the teacher stopped
     assert (out / "rounds.png").stat().st_size > 0
     policy = load_policy(out)
-    assert policy.brake_head.net.layout == 3
+    assert policy.brake_head.net.layout == 3 and policy.brake_head.config.hold_still_mps == 0.3
     env = dict_env("rock_on_trail", px=64, rig="ideal")
     rec = run_driver(env, PolicyDriver(out, "oracle"), seed=30003, max_steps=20)
     env.close()

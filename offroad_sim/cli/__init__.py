@@ -571,6 +571,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="throttle_brake at most above --max-speed: 0 coasts (default), a value in (-0.1, 0) drags "
         "the brakes lightly, less than the scorer counts as braking",
     )  # fmt: skip
+    p.add_argument(
+        "--hold-still", type=float, default=None, metavar="MPS",
+        help="hold a stop the head has brought below this speed [m/s] (no release at a standstill)",
+    )  # fmt: skip
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

@@ -265,6 +265,10 @@ def sweep(args) -> int:
         "Brake-head decision rules: earlier stops cost phantom brakes (colour: suite false activations)"
     )
     ax.title.set_fontsize(9)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=8)
     fig.colorbar(ax.collections[0], ax=ax, label="suite false activations")
     save_figure(out / "tradeoff.png", fig)

@@ -68,6 +68,12 @@ def test_an_earlier_rule_saves_a_late_rock_and_costs_a_phantom_on_a_spiky_trail(
     assert early["false_activations"] == ["shadow"] and early["stops"] == 1
 
 
+def test_seed_spans_join_ranges_and_refuse_anything_else():
+    assert brake_rules._span("5:7,10:11") == [5, 6, 10]
+    with pytest.raises(SystemExit, match="A:B"):
+        brake_rules._span("5-7")
+
+
 def test_record_then_sweep_write_traces_a_table_and_a_plot(tmp_path):
     out = tmp_path / "t.jsonl"
     assert brake_rules.main(["record", str(ROOT / "policies" / "policy_grid"), str(out), "--rocks", "30003:30004",

@@ -1,7 +1,7 @@
 """When should a brake head brake? Its per-step hazard probability recorded on rock worlds, trails
 and the braking suite, and decision rules over that probability's recent history compared offline.
 
-    MUJOCO_GL=egl python tools/brake_rules.py record POLICY OUT.jsonl [--rocks A:B] [--trails A:B] [--suite]
+    MUJOCO_GL=egl python tools/brake_rules.py record POLICY OUT.jsonl [--rocks A:B[,C:D]] [--trails A:B] [--suite]
     python tools/brake_rules.py sweep OUT_DIR TRACES.jsonl [TRACES.jsonl ...]
 
 ``record`` drives the policy folder (its ``brake_head`` as written; perception ``default``, the
@@ -85,9 +85,16 @@ def _traced(job: dict) -> dict:
     return out
 
 
-def _span(text: str) -> range:
-    a, b = (int(v) for v in text.split(":"))
-    return range(a, b)
+def _span(text: str) -> list[int]:
+    """World seeds of ``A:B[,C:D...]`` (each A inclusive, B exclusive)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        try:
+            a, b = (int(v) for v in part.split(":"))
+        except ValueError:
+            raise SystemExit(f"record: seeds: expected A:B[,C:D...], got {text!r}") from None
+        seeds.extend(range(a, b))
+    return seeds
 
 
 def record(args) -> int:
@@ -282,9 +289,9 @@ def main(argv=None) -> int:
     r = sub.add_parser("record")
     r.add_argument("policy")
     r.add_argument("out")
-    r.add_argument("--rocks", help="rock_on_trail world seeds A:B")
+    r.add_argument("--rocks", help="rock_on_trail world seeds A:B[,C:D...]")
     r.add_argument("--rock-steps", type=int, default=300)
-    r.add_argument("--trails", help="trail_easy, trail_rough and shadow_trail world seeds A:B")
+    r.add_argument("--trails", help="trail_easy, trail_rough and shadow_trail world seeds A:B[,C:D...]")
     r.add_argument("--suite", nargs="?", const="braking", default=None, help="a suite's cases (braking)")
     r.add_argument("--workers", type=int, default=2)
     s = sub.add_parser("sweep")

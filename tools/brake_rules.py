@@ -31,6 +31,7 @@ their first onset (a release, a second stop) is not predicted: drive the chosen 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -39,8 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from offroad_sim.vehicle import CORRIDOR
+
 COLUMNS = ("t", "speed", "hazard", "hazard_m", "p", "braking", "command")
 DECEL_MPS2, LATENCY_S, MARGIN_M = 6.3, 0.1, 0.3
+HARD_STOP = dataclasses.replace(
+    CORRIDOR, reaction_time_s=LATENCY_S, brake_decel_mps2=DECEL_MPS2, min_length_m=0.0
+)
 
 
 def _traced(job: dict) -> dict:
@@ -64,9 +70,8 @@ def _traced(job: dict) -> dict:
         stack = Stack("traced", "default", policy=job["policy"])
         if job["kind"] == "case":
             from offroad_sim.eval.suites.runner import case_job
-            from offroad_sim.eval.suites.spec import load_suite
 
-            case = next(c for c in load_suite(job["suite"]).select() if c.id == job["id"])
+            case = job["case"]
             r = case_job({"case": case, "stack": stack})
             out = {"kind": "case", "id": case.id, "expect": case.expect, "passed": bool(r["passed"])}
         else:
@@ -104,8 +109,7 @@ def record(args) -> int:
 
     jobs = []
     if args.suite:
-        jobs += [{"kind": "case", "suite": args.suite, "id": c.id, "policy": args.policy}
-                 for c in load_suite(args.suite).select()]  # fmt: skip
+        jobs += [{"kind": "case", "case": c, "policy": args.policy} for c in load_suite(args.suite).select()]
     if args.rocks:
         jobs += [{"kind": "rock", "scenario": "rock_on_trail", "seed": s, "max_steps": args.rock_steps,
                   "policy": args.policy} for s in _span(args.rocks)]  # fmt: skip
@@ -181,7 +185,9 @@ def _hazard(trace: np.ndarray, i: int) -> bool:
 
 
 def stopping_m(v: float) -> float:
-    return LATENCY_S * v + v * v / (2.0 * DECEL_MPS2)
+    """The distance a hard stop from ``v`` [m/s] needs here [m]: the scorer's corridor formula with
+    this latency and deceleration and no floor."""
+    return HARD_STOP.length_m(v)
 
 
 def evaluate(rule: tuple, traces: list[dict]) -> dict:

@@ -84,7 +84,7 @@ class BrakeHeadConfig:
             0) drags the brakes lightly (-0.08: about 0.6 m/s^2 on flat ground), less than the
             scorer counts as braking, about what a real vehicle's engine braking gives.
         hold_still_mps: while braking below this speed [m/s], steps below ``off`` do not count
-            towards the release: a stop brought to a standstill holds (till the episode ends, as the
+            towards the release: a stop brought to a standstill holds while the vehicle stands (as the
             pilot's does); None: release as at any speed.
         file: the network's weights beside ``policy.json``.
     """

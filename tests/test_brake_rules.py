@@ -74,6 +74,19 @@ def test_seed_spans_join_ranges_and_refuse_anything_else():
         brake_rules._span("5-7")
 
 
+def test_record_refuses_a_folder_that_is_no_policy_with_a_head_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "t.jsonl"
+    assert brake_rules.main(["record", str(tmp_path / "nope"), str(out), "--rocks", "30003:30004"]) == 2
+    assert "nope" in capsys.readouterr().err and not out.exists()
+    assert (
+        brake_rules.main(
+            ["record", str(ROOT / "policies" / "policy_default"), str(out), "--rocks", "30003:30004"]
+        )
+        == 2
+    )
+    assert "no brake_head" in capsys.readouterr().err and not out.exists()
+
+
 def test_record_then_sweep_write_traces_a_table_and_a_plot(tmp_path):
     out = tmp_path / "t.jsonl"
     assert brake_rules.main(["record", str(ROOT / "policies" / "policy_grid"), str(out), "--rocks", "30003:30004",

@@ -103,10 +103,21 @@ def _span(text: str) -> list[int]:
 
 
 def record(args) -> int:
+    from offroad_sim.errors import InputError
     from offroad_sim.eval.suites.spec import load_suite
     from offroad_sim.io import atomic_write
+    from offroad_sim.learn.policy import read_policy_meta
+    from offroad_sim.resources import policy_dir
     from offroad_sim.rollout import run_jobs
 
+    try:  # a missing or foreign folder, before any worker starts
+        meta = read_policy_meta(policy_dir(args.policy))
+    except InputError as exc:
+        print(f"record: {exc}", file=sys.stderr)
+        return 2
+    if "brake_head" not in meta:
+        print(f"record: {args.policy}: policy.json has no brake_head (nothing to trace)", file=sys.stderr)
+        return 2
     jobs = []
     if args.suite:
         jobs += [{"kind": "case", "case": c, "policy": args.policy} for c in load_suite(args.suite).select()]
@@ -122,6 +133,13 @@ def record(args) -> int:
     results: list = [None] * len(jobs)
     for k, result in run_jobs(_traced, jobs, workers=args.workers, progress=True, desc="traces"):
         results[k] = result
+    failed = [r for r in results if "error" in r]
+    if failed:  # no traces file with errors in it
+        print(
+            f"record: {len(failed)} of {len(results)} jobs failed; the first: {failed[0]['error']}",
+            file=sys.stderr,
+        )
+        return 1
     atomic_write(args.out, lambda p: Path(p).write_text("".join(json.dumps(r) + "\n" for r in results)))
     print(f"{len(results)} traces -> {args.out}")
     return 0

@@ -18,6 +18,7 @@ from offroad_sim.cli.driving import (
     _cmd_tables,
     _cmd_train_brake,
     _cmd_train_policy,
+    _cmd_train_steer,
 )
 from offroad_sim.cli.perception import (
     _cmd_dataset,
@@ -583,6 +584,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the policy folder to write (with the head)")
     p.add_argument("--resume", action="store_true", help="reuse the rounds already recorded in OUT/frames")
     p.set_defaults(func=_cmd_train_brake)
+
+    p = sub.add_parser(
+        "train-steer",
+        help="steering DAgger on a policy: it drives (with its brake head), the oracle pilot labels its steering",
+    )
+    p.add_argument(
+        "--policy", required=True, metavar="DIR|default", help="the policy to fine-tune (it drives round 0)"
+    )
+    _add_perception_arguments(p, "default", "the labels the policy sees")
+    p.add_argument(
+        "--rig", default=DEFAULT_RIG, metavar="NAME|FILE", help=f"sensor rig (default: {DEFAULT_RIG})"
+    )
+    p.add_argument(
+        "--mix", default="trail_rough=3,trail_easy=1,shadow_trail=1,rock_on_trail=1", metavar="NAME=W,...",
+        help="scenario mix the recorded episodes are drawn from",
+    )  # fmt: skip
+    p.add_argument("--seeds", default="23000:24000", help="training world seeds A:B")
+    p.add_argument("--episodes", type=_positive_int, default=60, help="episodes recorded per round")
+    p.add_argument(
+        "--rounds", type=_positive_int, default=3, help="round 0: the policy drives; later: round k - 1's"
+    )
+    p.add_argument("--epochs", type=_positive_int, default=4, help="cloning epochs per round")
+    p.add_argument("--lr", type=float, default=1e-4, help="cloning learning rate")
+    p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
+    p.add_argument("--camera-px", type=_camera_px, default=128, help="camera size [px]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="the policy folder to write")
+    p.add_argument("--resume", action="store_true", help="reuse the rounds already recorded and fit in OUT")
+    p.set_defaults(func=_cmd_train_steer)
 
     p = sub.add_parser(
         "bench", help="measure env, closed-loop, render, segmenter and PPO speed; print and write JSON"

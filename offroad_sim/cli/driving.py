@@ -251,3 +251,27 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
     result = train_brake(cfg)
     print(f"wrote {result['out']} ({result['rounds'][-1]['frames']} frames)")
     return 0
+
+
+def _cmd_train_steer(args: argparse.Namespace) -> int:
+    from offroad_sim.learn.policy import read_policy_meta
+    from offroad_sim.learn.steer_training import SteerTrainConfig, train_steer
+    from offroad_sim.perception.runtime.resolve import check_perception
+    from offroad_sim.resources import policy_dir
+
+    seeds = _seed_range(args.seeds)
+    check_perception(args.perception, args.perception_config)  # before any worker starts
+    read_policy_meta(policy_dir(args.policy))
+    out = Path(args.out)
+    if (out / "demos").exists() and not args.resume:
+        raise InputError(f"--out: {out} holds recorded rounds already; add --resume or choose another folder")
+    cfg = SteerTrainConfig(
+        out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,
+        rig=args.rig, mix=args.mix,
+        seeds=(seeds.start, seeds.stop), episodes=args.episodes, rounds=args.rounds, epochs=args.epochs,
+        lr=args.lr, workers=args.workers, camera_px=args.camera_px, seed=args.seed,
+        command="offroad-sim " + " ".join(args.argv),
+    )  # fmt: skip
+    result = train_steer(cfg)
+    print(f"wrote {result['out']} ({result['rounds'][-1]['pairs']} pairs)")
+    return 0

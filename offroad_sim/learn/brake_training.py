@@ -504,18 +504,28 @@ class BrakeTrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name, lo in (("episodes", 1), ("rounds", 1), ("epochs", 1), ("workers", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise InputError(f"--{name}: expected a whole number >= {lo}, got {v!r}")
+        check_rounds_and_seeds(self)
         m = self.label_margin_m
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= 1.0):
             raise InputError(f"--label-margin: expected null or a margin in [0, 1] m, got {m!r}")
         if self.layout not in LAYOUTS:
             raise InputError(f"--layout: expected one of {', '.join(map(str, LAYOUTS))}, got {self.layout!r}")
-        a, b = self.seeds
-        if not 0 <= a < b:
-            raise InputError(f"--seeds: expected A:B with 0 <= A < B, got {a}:{b}")
+
+
+def check_rounds_and_seeds(cfg: Any) -> None:
+    """The checks a DAgger run's config shares (``train-brake``, ``train-steer``): ``episodes``,
+    ``rounds``, ``epochs`` and ``workers`` whole numbers >= 1, ``seeds`` a range A:B with 0 <= A < B.
+
+    Raises:
+        InputError: naming the flag and the value.
+    """
+    for name in ("episodes", "rounds", "epochs", "workers"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise InputError(f"--{name}: expected a whole number >= 1, got {v!r}")
+    a, b = cfg.seeds
+    if not 0 <= a < b:
+        raise InputError(f"--seeds: expected A:B with 0 <= A < B, got {a}:{b}")
 
 
 def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[str, Any]) -> Path:

@@ -17,7 +17,7 @@ import pytest
 import offroad_sim
 
 ROOT = Path(__file__).resolve().parent.parent
-WHEEL_MAX_MB = 25.0  # 13 MB in 0.2.0, most of it the shipped weights
+WHEEL_MAX_MB = 30.0  # 13 MB in 0.2.0, 25.7 MB with policy_steer (2026-12-24): most of it the shipped weights
 
 
 @pytest.fixture(scope="module")

@@ -97,10 +97,15 @@ def test_bad_settings_name_the_flag(tmp_path, changes, needle):
         SteerTrainConfig(out=tmp_path, policy="default", **changes)
 
 
-def test_train_steer_refuses_a_missing_policy_before_recording(tmp_path, capsys):
+def test_train_steer_refuses_a_missing_or_recurrent_policy_before_recording(tmp_path, capsys):
     out = tmp_path / "steer"
     assert main(["train-steer", "--policy", str(tmp_path / "absent"), "--out", str(out)]) == 2
     assert "absent" in capsys.readouterr().err and not out.exists()
+    base = constant_policy(tmp_path / "p", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.5)
+    meta = json.loads((base / META_FILE).read_text())
+    (base / META_FILE).write_text(json.dumps({**meta, "algorithm": "recurrent_ppo"}))
+    assert main(["train-steer", "--policy", str(base), "--out", str(out)]) == 2
+    assert "recurrent_ppo" in capsys.readouterr().err and not out.exists()
 
 
 def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it():

@@ -208,6 +208,8 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
 
     base = policy_dir(cfg.policy)
     meta = read_policy_meta(base)
+    if meta["algorithm"] not in ("ppo", "sac"):  # the labels and the fit are of a feed-forward policy
+        raise InputError(f"--policy: {base} is {meta['algorithm']}; train-steer clones ppo or sac policies")
     mix = ScenarioMix.parse(cfg.mix)
     out = Path(cfg.out)
     t0 = time.time()

@@ -291,6 +291,7 @@ class PolicyStep:
     observation: dict[str, np.ndarray]
     shield_braking: bool
     head_braking: bool = False
+    policy_action: np.ndarray | None = None  # the policy's own command, before its head and the shield
 
 
 class PolicyDriver:
@@ -346,6 +347,7 @@ class PolicyDriver:
         seg = segment(self.segmenter, obs)
         pobs = self.builder.observe(seg, obs)
         action = self.policy.act(pobs)
+        own = action.copy()
         head = self.policy.brake_head
         head_braking = head is not None and head.step(
             self.head_inputs.observe(seg, obs, env.unwrapped.sensed.depth)
@@ -363,7 +365,7 @@ class PolicyDriver:
                     self._events.append({"kind": "shield_brake", "t": round(float(info["time_s"]), 3),
                                          "x": float(info["x"]), "y": float(info["y"]),
                                          "speed_mps": float(info["speed_mps"])})  # fmt: skip
-        self.last_step = PolicyStep(action, seg, pobs, braking, head_braking)
+        self.last_step = PolicyStep(action, seg, pobs, braking, head_braking, own)
         return action
 
     def pop_events(self) -> list[dict[str, Any]]:

@@ -9,7 +9,7 @@ and a stopped vehicle whose straight corridor holds a rock stays stopped (trail_
 failures). DAgger (Ross et al. 2011) labels exactly those states with the expert's action.
 
 Only the steering is the pilot's. The throttle label is the policy's own deterministic command in
-the state (before its brake head and deadband): the speed it learned by RL is kept, not cloned back
+the state (through its brake deadband, before its brake head; the command the driver computed): the speed it learned by RL is kept, not cloned back
 to the pilot's, slower one. The value head is not fitted (``value_coef`` 0).
 
 Every round starts from the base policy's weights and fits the aggregate of all rounds (the DAgger
@@ -68,9 +68,7 @@ class SteerRecorder:
 
     def act(self, env, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         action = self.learner.act(env, obs, info)
-        pobs = self.learner.last_step.observation
-        own, _ = self.learner.policy.model.predict(pobs, deterministic=True)
-        own = np.clip(np.asarray(own, np.float32).reshape(2), -1.0, 1.0)
+        pobs, own = self.learner.last_step.observation, self.learner.last_step.policy_action
         expert = np.asarray(self.expert.act(env, obs, info), np.float32)
         self.obs.append(pobs)
         self.labels.append(np.array([expert[0], own[1]], np.float32))
@@ -208,7 +206,7 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
 
     base = policy_dir(cfg.policy)
     meta = read_policy_meta(base)
-    if meta["algorithm"] not in ("ppo", "sac"):  # the labels and the fit are of a feed-forward policy
+    if meta["algorithm"] not in ("ppo", "sac"):  # the cloning fits a feed-forward policy
         raise InputError(f"--policy: {base} is {meta['algorithm']}; train-steer clones ppo or sac policies")
     mix = ScenarioMix.parse(cfg.mix)
     out = Path(cfg.out)

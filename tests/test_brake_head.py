@@ -303,6 +303,7 @@ def test_train_brake_end_to_end_records_stops_and_resumes(tmp_path, capsys):
     resumed = json.loads((out / META_FILE).read_text())["brake_training"]
     assert len(resumed["rounds"]) == 3 and resumed["rounds"][2]["layout"] == 2
     assert resumed["wall_s"] > meta["brake_training"]["wall_s"]  # the runs add up
+    assert resumed["cpu_s"] > meta["brake_training"]["cpu_s"] > 0  # and so does their CPU time
     assert (
         resumed["earlier_commands"] == [meta["brake_training"]["command"]]
         and "--rounds 3" in resumed["command"]
@@ -558,3 +559,22 @@ def test_path_labels_come_from_the_driven_corridor_and_need_it_recorded():
     frames.path_m = path
     assert (brake_labels(frames, 0, path=True) == [False, True, True, True, False]).all()  # now or next step
     assert (brake_labels(frames, 0) == [True, True, True, False, False]).all()
+
+
+def test_resumed_cost_adds_cpu_time_and_is_none_after_a_run_that_kept_none(tmp_path):
+    from offroad_sim.learn.brake_training import _earlier_runs
+    from offroad_sim.learn.steer_training import _earlier_cost
+
+    assert _earlier_runs(tmp_path) == {"wall_s": 0.0, "cpu_s": 0.0, "commands": []}  # nothing yet
+    record = {"wall_s": 10.0, "command": "offroad-sim train-brake A"}
+    (tmp_path / META_FILE).write_text(json.dumps({"brake_training": record}))
+    assert _earlier_runs(tmp_path)["cpu_s"] is None  # a run before 0.2.3: its CPU time is unknown
+    (tmp_path / META_FILE).write_text(json.dumps({"brake_training": {**record, "cpu_s": 19.5}}))
+    assert _earlier_runs(tmp_path) == {"wall_s": 10.0, "cpu_s": 19.5, "commands": ["offroad-sim train-brake A"]}
+    assert _earlier_cost(tmp_path) == (0.0, 0.0)  # no steering round yet
+    round_0 = tmp_path / "rounds" / "round_0"
+    round_0.mkdir(parents=True)
+    (round_0 / META_FILE).write_text(json.dumps({"steer_training": {"wall_s": 5.0}}))
+    assert _earlier_cost(tmp_path) == (5.0, None)
+    (round_0 / META_FILE).write_text(json.dumps({"steer_training": {"wall_s": 5.0, "cpu_s": 9.0}}))
+    assert _earlier_cost(tmp_path) == (5.0, 9.0)

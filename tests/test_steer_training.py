@@ -86,6 +86,7 @@ def test_train_steer_moves_the_steering_to_the_pilots_keeps_the_throttle_and_res
     assert resumed["rounds"][1]["driven_by"] == str(out / "rounds" / "round_0")  # round k - 1 drove round k
     assert resumed["rounds"][1]["pairs"] > resumed["rounds"][0]["pairs"]  # the data of all rounds
     assert resumed["wall_s"] > record["wall_s"]
+    assert resumed["cpu_s"] > record["cpu_s"] > 0  # CPU time of both runs, the recording included
 
 
 @pytest.mark.parametrize(

@@ -46,6 +46,7 @@ from offroad_sim.learn.imitation import (
     worker_env,
     worker_policy,
 )
+from offroad_sim.rollout.pool import cpu_seconds
 
 
 @dataclass
@@ -550,7 +551,8 @@ def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[
 
 
 def _earlier_runs(out: Path) -> dict[str, Any]:
-    """What earlier (resumed) runs into ``out`` cost: ``{"wall_s", "commands"}`` from its ``policy.json``."""
+    """What earlier (resumed) runs into ``out`` cost: ``{"wall_s", "cpu_s", "commands"}`` from its
+    ``policy.json`` (``cpu_s`` None where a run before 0.2.3 kept no CPU time)."""
     import json
 
     from offroad_sim.learn.policy import META_FILE
@@ -558,9 +560,11 @@ def _earlier_runs(out: Path) -> dict[str, Any]:
     try:
         training = json.loads((out / META_FILE).read_text()).get("brake_training") or {}
     except (OSError, ValueError):
-        return {"wall_s": 0.0, "commands": []}
+        return {"wall_s": 0.0, "cpu_s": 0.0, "commands": []}
     commands = [*training.get("earlier_commands", []), training.get("command", "")]
-    return {"wall_s": float(training.get("wall_s", 0.0)), "commands": [c for c in commands if c]}
+    cpu = training.get("cpu_s", 0.0 if not training else None)
+    return {"wall_s": float(training.get("wall_s", 0.0)), "cpu_s": None if cpu is None else float(cpu),
+            "commands": [c for c in commands if c]}  # fmt: skip
 
 
 def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
@@ -569,7 +573,9 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     rounds so far after each, and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
     round whose frames are in ``OUT/frames`` is not recorded again, and one with a fit record
     (``round_K.fit.json``, written after its head) is not fit again; the record's ``wall_s`` adds
-    up the runs and ``earlier_commands`` lists theirs."""
+    up the runs, ``cpu_s`` their CPU time (this process and its pool workers,
+    :func:`~offroad_sim.rollout.pool.cpu_seconds`; None once a run before it was kept is resumed),
+    and ``earlier_commands`` lists theirs."""
     import json
     import time
 
@@ -590,7 +596,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     latency = load_rig(cfg.rig).latency_ms
     lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
     out = Path(cfg.out)
-    t0 = time.time()
+    t0, c0 = time.time(), cpu_seconds()
     before = _earlier_runs(out)
     parts, rounds, fitted = [], [], False
     for k in range(cfg.rounds):
@@ -633,7 +639,8 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
                     "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
-                    "wall_s": before["wall_s"] + time.time() - t0, "command": cfg.command,
+                    "wall_s": before["wall_s"] + time.time() - t0,
+                    "cpu_s": None if before["cpu_s"] is None else before["cpu_s"] + cpu_seconds() - c0, "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)
         fitted = True

@@ -40,6 +40,7 @@ from offroad_sim.learn.imitation import (
     run_in_order,
     worker_env,
 )
+from offroad_sim.rollout.pool import cpu_seconds
 
 STEER_STAGE = "steer_dagger"
 
@@ -156,15 +157,18 @@ def _write_round(cfg: SteerTrainConfig, folder: Path, model, training: dict[str,
     return folder
 
 
-def _earlier_wall_s(out: Path) -> float:
-    """Wall time [s] of the earlier (resumed) runs into ``out``, from its last round's record."""
+def _earlier_cost(out: Path) -> tuple[float, float | None]:
+    """Wall and CPU time [s] of the earlier (resumed) runs into ``out``, from its last round's record
+    (CPU None where a run before 0.2.3 kept none)."""
     done = sorted((out / "rounds").glob("round_*/policy.json"))
     if not done:
-        return 0.0
+        return 0.0, 0.0
     try:
-        return float(json.loads(done[-1].read_text())["steer_training"]["wall_s"])
+        training = json.loads(done[-1].read_text())["steer_training"]
     except (OSError, ValueError, KeyError):
-        return 0.0
+        return 0.0, None
+    cpu = training.get("cpu_s")
+    return float(training.get("wall_s", 0.0)), None if cpu is None else float(cpu)
 
 
 def plot_steer_rounds(out: Path, rounds: list[dict[str, Any]]) -> Path:
@@ -210,8 +214,8 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
         raise InputError(f"--policy: {base} is {meta['algorithm']}; train-steer clones ppo or sac policies")
     mix = ScenarioMix.parse(cfg.mix)
     out = Path(cfg.out)
-    t0 = time.time()
-    earlier_s = _earlier_wall_s(out)
+    t0, c0 = time.time(), cpu_seconds()
+    earlier_s, earlier_cpu_s = _earlier_cost(out)
     parts, rounds = [], []
     for k in range(cfg.rounds):
         driver_folder = str(base) if k == 0 else str(out / "rounds" / f"round_{k - 1}")
@@ -251,7 +255,9 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "epochs": cfg.epochs, "lr": cfg.lr, "perception": cfg.perception,
                     "perception_config": cfg.perception_config, "rig": cfg.rig,
-                    "rounds": rounds, "wall_s": earlier_s + time.time() - t0, "command": cfg.command}  # fmt: skip
+                    "rounds": rounds, "wall_s": earlier_s + time.time() - t0,
+                    "cpu_s": None if earlier_cpu_s is None else earlier_cpu_s + cpu_seconds() - c0,
+                    "command": cfg.command}  # fmt: skip
         _write_round(cfg, folder, model, training)
         write_json(folder / "round.json", rounds[-1])
     last = out / "rounds" / f"round_{cfg.rounds - 1}"

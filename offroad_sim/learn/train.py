@@ -33,7 +33,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import resource
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,7 +61,7 @@ from offroad_sim.learn.policy import (
 )
 from offroad_sim.perception.runtime.resolve import TRUTH_KINDS, perception_kind
 from offroad_sim.rollout import Stack, run_episode, run_jobs, summarize
-from offroad_sim.rollout.pool import WORKER_ENV
+from offroad_sim.rollout.pool import WORKER_ENV, cpu_seconds
 
 PPO_CONFIG = {"n_steps": 512, "batch_size": 256, "n_epochs": 4, "learning_rate": 1e-4, "gamma": 0.99,
               "gae_lambda": 0.95, "clip_range": 0.1, "ent_coef": 0.0, "max_grad_norm": 0.5}  # fmt: skip
@@ -155,12 +154,6 @@ def learner_threads(n: int = LEARNER_THREADS):
         yield
     finally:
         torch.set_num_threads(before)
-
-
-def _cpu_s() -> float:
-    """CPU seconds of this process and its finished children (the env workers once closed)."""
-    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def make_vec_env(cfg: TrainConfig, batched: bool = True):
@@ -307,10 +300,10 @@ class _State:
         self.data.setdefault("cpu_s", 0.0)
         self.data.setdefault("env_steps", 0)
         self.data.setdefault("demo_steps", 0)
-        self._t0, self._c0 = time.perf_counter(), _cpu_s()
+        self._t0, self._c0 = time.perf_counter(), cpu_seconds()
 
     def save(self, **updates: Any) -> None:
-        now, cpu = time.perf_counter(), _cpu_s()
+        now, cpu = time.perf_counter(), cpu_seconds()
         self.data["wall_s"] += now - self._t0
         self.data["cpu_s"] += cpu - self._c0
         self._t0, self._c0 = now, cpu

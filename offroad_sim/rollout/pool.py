@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import resource
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -26,6 +27,14 @@ from offroad_sim.errors import InputError
 
 BACKENDS = ("local", "ray")
 WORKER_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+
+def cpu_seconds() -> float:
+    """CPU seconds [s] (user + system) of this process and of its finished child processes: a local
+    pool's workers count once the pool has shut down (it joins them). Ray tasks run outside this
+    process tree and do not count."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _init_worker() -> None:

@@ -318,6 +318,8 @@ def test_train_brake_refuses_bad_input_before_recording(tmp_path, capsys):
     assert "nope.onnx" in capsys.readouterr().err
     assert main(["train-brake", "--on", "0.3", "--off", "0.5", "--out", str(out)]) == 2
     assert "brake_head.off" in capsys.readouterr().err
+    assert main(["train-brake", "--rig", "zed3", "--out", str(out)]) == 2  # before any worker starts
+    assert "'zed3' is neither a shipped rig" in capsys.readouterr().err
     assert not out.exists()
 
 

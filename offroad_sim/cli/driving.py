@@ -225,9 +225,11 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
     from offroad_sim.learn.policy import read_policy_meta
     from offroad_sim.perception.runtime.resolve import check_perception
     from offroad_sim.resources import policy_dir
+    from offroad_sim.sensors import load_rig
 
     seeds = _seed_range(args.seeds)
-    check_perception(args.perception, args.perception_config)  # before any worker starts
+    load_rig(args.rig)  # an unknown rig or a bad rig file fails here, naming it, before any worker starts
+    check_perception(args.perception, args.perception_config)
     read_policy_meta(policy_dir(args.policy))
     out = Path(args.out)
     if (out / "frames").exists() and not args.resume:
@@ -258,9 +260,11 @@ def _cmd_train_steer(args: argparse.Namespace) -> int:
     from offroad_sim.learn.steer_training import SteerTrainConfig, train_steer
     from offroad_sim.perception.runtime.resolve import check_perception
     from offroad_sim.resources import policy_dir
+    from offroad_sim.sensors import load_rig
 
     seeds = _seed_range(args.seeds)
-    check_perception(args.perception, args.perception_config)  # before any worker starts
+    load_rig(args.rig)  # an unknown rig or a bad rig file fails here, naming it, before any worker starts
+    check_perception(args.perception, args.perception_config)
     read_policy_meta(policy_dir(args.policy))
     out = Path(args.out)
     if (out / "demos").exists() and not args.resume:

@@ -572,7 +572,11 @@ def test_resumed_cost_adds_cpu_time_and_is_none_after_a_run_that_kept_none(tmp_p
     (tmp_path / META_FILE).write_text(json.dumps({"brake_training": record}))
     assert _earlier_runs(tmp_path)["cpu_s"] is None  # a run before 0.2.3: its CPU time is unknown
     (tmp_path / META_FILE).write_text(json.dumps({"brake_training": {**record, "cpu_s": 19.5}}))
-    assert _earlier_runs(tmp_path) == {"wall_s": 10.0, "cpu_s": 19.5, "commands": ["offroad-sim train-brake A"]}
+    assert _earlier_runs(tmp_path) == {
+        "wall_s": 10.0,
+        "cpu_s": 19.5,
+        "commands": ["offroad-sim train-brake A"],
+    }
     assert _earlier_cost(tmp_path) == (0.0, 0.0)  # no steering round yet
     round_0 = tmp_path / "rounds" / "round_0"
     round_0.mkdir(parents=True)

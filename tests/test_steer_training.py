@@ -107,7 +107,9 @@ def test_train_steer_refuses_a_missing_or_recurrent_policy_before_recording(tmp_
     (base / META_FILE).write_text(json.dumps({**meta, "algorithm": "recurrent_ppo"}))
     assert main(["train-steer", "--policy", str(base), "--out", str(out)]) == 2
     assert "recurrent_ppo" in capsys.readouterr().err and not out.exists()
-    assert main(["train-steer", "--policy", str(base), "--rig", "zed3", "--out", str(out)]) == 2  # before workers
+    assert (
+        main(["train-steer", "--policy", str(base), "--rig", "zed3", "--out", str(out)]) == 2
+    )  # before workers
     assert "'zed3' is neither a shipped rig" in capsys.readouterr().err and not out.exists()
 
 

@@ -39,6 +39,7 @@ from offroad_sim.learn.imitation import (
     expert_stack,
     run_in_order,
     worker_env,
+    worker_policy,
 )
 from offroad_sim.rollout.pool import cpu_seconds
 
@@ -89,15 +90,16 @@ class SteerRecorder:
 def steer_job(job: dict[str, Any]) -> dict[str, Any]:
     """One recorded episode in a pool worker: ``scenario``, ``seed``, ``case`` (or None), ``policy``
     (the folder that drives, with its head), ``perception``, ``rig``, ``camera_px``,
-    ``stop_patience_s``; optional ``perception_config``. The policy is loaded afresh (each round's
-    folder is another)."""
+    ``stop_patience_s``; optional ``perception_config``. The policy is loaded once per worker
+    (:func:`~offroad_sim.learn.imitation.worker_policy`): each round runs in a pool of its own, and
+    the folder that drives a round is complete before the round starts."""
     from offroad_sim.learn.policy import PolicyDriver
     from offroad_sim.rollout.stack import Stack
 
     env = worker_env(job["scenario"], job["camera_px"], job["rig"])
     stack = Stack("steer-recorder", job["perception"], perception_config=job.get("perception_config"),
                   policy=job["policy"], rig=job["rig"], camera_px=job["camera_px"])  # fmt: skip
-    learner = PolicyDriver(job["policy"], job["perception"], config=stack.traversability(), memory=stack.memory(),
+    learner = PolicyDriver(worker_policy(job["policy"]), job["perception"], config=stack.traversability(), memory=stack.memory(),
                            perception_config=job.get("perception_config"))  # fmt: skip
     driver = SteerRecorder(learner, job["rig"])
     rec = drive_entry(env, driver, job)

@@ -552,7 +552,8 @@ def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[
 
 def _earlier_runs(out: Path) -> dict[str, Any]:
     """What earlier (resumed) runs into ``out`` cost: ``{"wall_s", "cpu_s", "commands"}`` from its
-    ``policy.json`` (``cpu_s`` None where a run before 0.2.3 kept no CPU time)."""
+    ``policy.json`` (``cpu_s`` None where an earlier run kept no CPU time, being older than the
+    field)."""
     import json
 
     from offroad_sim.learn.policy import META_FILE

@@ -161,7 +161,7 @@ def _write_round(cfg: SteerTrainConfig, folder: Path, model, training: dict[str,
 
 def _earlier_cost(out: Path) -> tuple[float, float | None]:
     """Wall and CPU time [s] of the earlier (resumed) runs into ``out``, from its last round's record
-    (CPU None where a run before 0.2.3 kept none)."""
+    (CPU None where an earlier run kept none: one from before ``cpu_s`` was recorded)."""
     done = sorted((out / "rounds").glob("round_*/policy.json"))
     if not done:
         return 0.0, 0.0

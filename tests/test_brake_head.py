@@ -570,9 +570,8 @@ def test_resumed_cost_adds_cpu_time_and_is_none_after_a_run_that_kept_none(tmp_p
     assert _earlier_runs(tmp_path) == {"wall_s": 0.0, "cpu_s": 0.0, "commands": []}  # nothing yet
     record = {"wall_s": 10.0, "command": "offroad-sim train-brake A"}
     (tmp_path / META_FILE).write_text(json.dumps({"brake_training": record}))
-    assert (
-        _earlier_runs(tmp_path)["cpu_s"] is None
-    )  # a run from before cpu_s was recorded: its CPU time is unknown
+    # a run from before cpu_s was recorded: its CPU time is unknown, not 0
+    assert _earlier_runs(tmp_path)["cpu_s"] is None
     (tmp_path / META_FILE).write_text(json.dumps({"brake_training": {**record, "cpu_s": 19.5}}))
     assert _earlier_runs(tmp_path) == {
         "wall_s": 10.0,

@@ -118,7 +118,7 @@ def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it()
 
     folder = Path(__file__).resolve().parents[1] / "policies" / "policy_steer"
     policy = load_policy(folder)
-    assert policy.brake_head is not None and policy.brake_head.config.on == 0.95
+    assert policy.brake_head is not None and policy.brake_head.config.on == 0.925  # between 39187 and 39018
     meta = json.loads((folder / META_FILE).read_text())
     record = meta["steer_training"]
     assert meta["stage"] == "steer_dagger" and record["command"].startswith("offroad-sim train-steer ")

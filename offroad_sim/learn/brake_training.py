@@ -46,7 +46,7 @@ from offroad_sim.learn.imitation import (
     worker_env,
     worker_policy,
 )
-from offroad_sim.rollout.pool import cpu_seconds
+from offroad_sim.rollout.pool import RunCost
 
 
 @dataclass
@@ -578,7 +578,6 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     :func:`~offroad_sim.rollout.pool.cpu_seconds`; None once a run before it was kept is resumed),
     and ``earlier_commands`` lists theirs."""
     import json
-    import time
 
     from tqdm import tqdm
 
@@ -597,8 +596,8 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     latency = load_rig(cfg.rig).latency_ms
     lead = lead_steps(0.0 if latency == MEASURED else float(latency), 1.0 / DEFAULT_CONTROL_HZ)
     out = Path(cfg.out)
-    t0, c0 = time.time(), cpu_seconds()
     before = _earlier_runs(out)
+    cost = RunCost(before["wall_s"], before["cpu_s"])
     parts, rounds, fitted = [], [], False
     for k in range(cfg.rounds):
         path = out / "frames" / f"round_{k}.npz"
@@ -640,8 +639,7 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
                     "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
-                    "wall_s": before["wall_s"] + time.time() - t0,
-                    "cpu_s": None if before["cpu_s"] is None else before["cpu_s"] + cpu_seconds() - c0, "command": cfg.command,
+                    **cost.totals(), "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip
         write_policy_with_head(cfg, net, training)
         fitted = True

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,7 @@ from offroad_sim.learn.imitation import (
     worker_env,
     worker_policy,
 )
-from offroad_sim.rollout.pool import cpu_seconds
+from offroad_sim.rollout.pool import RunCost
 
 STEER_STAGE = "steer_dagger"
 
@@ -216,8 +215,7 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
         raise InputError(f"--policy: {base} is {meta['algorithm']}; train-steer clones ppo or sac policies")
     mix = ScenarioMix.parse(cfg.mix)
     out = Path(cfg.out)
-    t0, c0 = time.time(), cpu_seconds()
-    earlier_s, earlier_cpu_s = _earlier_cost(out)
+    cost = RunCost(*_earlier_cost(out))
     parts, rounds = [], []
     for k in range(cfg.rounds):
         driver_folder = str(base) if k == 0 else str(out / "rounds" / f"round_{k - 1}")
@@ -257,9 +255,7 @@ def train_steer(cfg: SteerTrainConfig) -> dict[str, Any]:
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
                     "epochs": cfg.epochs, "lr": cfg.lr, "perception": cfg.perception,
                     "perception_config": cfg.perception_config, "rig": cfg.rig,
-                    "rounds": rounds, "wall_s": earlier_s + time.time() - t0,
-                    "cpu_s": None if earlier_cpu_s is None else earlier_cpu_s + cpu_seconds() - c0,
-                    "command": cfg.command}  # fmt: skip
+                    "rounds": rounds, **cost.totals(), "command": cfg.command}  # fmt: skip
         _write_round(cfg, folder, model, training)
         write_json(folder / "round.json", rounds[-1])
     last = out / "rounds" / f"round_{cfg.rounds - 1}"

@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import resource
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -35,6 +36,24 @@ def cpu_seconds() -> float:
     process tree and do not count."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+class RunCost:
+    """The cost of a resumable run: what earlier runs into its folder cost plus this one so far.
+
+    Args:
+        wall_s, cpu_s: the earlier runs' wall and CPU time [s]; ``cpu_s`` None where one of them
+            kept no CPU time (the total is then unknown, not an undercount).
+    """
+
+    def __init__(self, wall_s: float = 0.0, cpu_s: float | None = 0.0) -> None:
+        self.wall_s, self.cpu_s = wall_s, cpu_s
+        self._t0, self._c0 = time.time(), cpu_seconds()
+
+    def totals(self) -> dict[str, float | None]:
+        """``{"wall_s", "cpu_s"}`` up to now [s]."""
+        cpu = None if self.cpu_s is None else self.cpu_s + cpu_seconds() - self._c0
+        return {"wall_s": self.wall_s + time.time() - self._t0, "cpu_s": cpu}
 
 
 def _init_worker() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -585,3 +586,24 @@ def test_resumed_cost_adds_cpu_time_and_is_none_after_a_run_that_kept_none(tmp_p
     assert _earlier_cost(tmp_path) == (5.0, None)
     (round_0 / META_FILE).write_text(json.dumps({"steer_training": {"wall_s": 5.0, "cpu_s": 9.0}}))
     assert _earlier_cost(tmp_path) == (5.0, 9.0)
+
+
+def test_warm_epochs_start_each_later_fit_from_the_previous_head(tmp_path, monkeypatch):
+    from offroad_sim.learn import brake_training
+
+    loaded = []
+    real = brake_training.load_net
+    monkeypatch.setattr(brake_training, "load_net", lambda p: loaded.append(Path(p)) or real(p))
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    out = tmp_path / "warm"
+    assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
+                 "--seeds", "30000:30010", "--episodes", "1", "--rounds", "2", "--epochs", "2",
+                 "--warm-epochs", "1", "--workers", "1", "--camera-px", "64", "--out", str(out)]) == 0  # fmt: skip
+    training = json.loads((out / META_FILE).read_text())["brake_training"]
+    assert training["warm_epochs"] == 1
+    assert [len(r["history"]) for r in training["rounds"]] == [2, 1]  # round 0 from scratch, --epochs
+    assert [r["warm_start"] for r in training["rounds"]] == [False, True]
+    assert loaded == [out / "brake_head.pt"]  # round 1 began from round 0's head
+    with pytest.raises(SystemExit) as refused:
+        main(["train-brake", "--policy", str(base), "--warm-epochs", "0", "--out", str(tmp_path / "x")])
+    assert refused.value.code == 2 and not (tmp_path / "x").exists()

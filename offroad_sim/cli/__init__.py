@@ -531,6 +531,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=_positive_int, default=2, help="round 0: teacher brakes; later: the head")
     p.add_argument("--epochs", type=_positive_int, default=8, help="training epochs per round")
     p.add_argument(
+        "--warm-epochs", type=_positive_int, default=None, metavar="E",
+        help="from round 1 on, start each fit from the previous round's head and train E epochs on all "
+        "rounds' frames (default: every round's head from scratch, --epochs epochs; the fits then grow "
+        "with every round)",
+    )  # fmt: skip
+    p.add_argument(
         "--layout", type=int, choices=(1, 2, 3), default=2,
         help="the head's network: 2 (image crops, the default), 1 (the first head's), 3 (the ground grid "
         "and hazard-memory evidence the pilot's hazard test builds)",

@@ -36,6 +36,7 @@ from offroad_sim.learn.brake_head import (
     BrakeHeadConfig,
     BrakeNet,
     GridBrakeNet,
+    load_net,
     make_inputs,
     save_net,
 )
@@ -492,6 +493,7 @@ class BrakeTrainConfig:
     episodes: int = 120
     rounds: int = 2
     epochs: int = 8
+    warm_epochs: int | None = None
     workers: int = 2
     camera_px: int = 128
     seed: int = 0
@@ -506,6 +508,9 @@ class BrakeTrainConfig:
 
     def __post_init__(self) -> None:
         check_rounds_and_seeds(self)
+        w = self.warm_epochs
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise InputError(f"--warm-epochs: expected null or a whole number >= 1, got {w!r}")
         m = self.label_margin_m
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= 1.0):
             raise InputError(f"--label-margin: expected null or a margin in [0, 1] m, got {m!r}")
@@ -626,18 +631,20 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             rounds[-1]["driving"] = driving
             continue
         data = BrakeFrames.concat(parts)
+        warm = cfg.warm_epochs is not None and k > 0
         net, history = fit(
-            data, camera=camera, lead=lead, epochs=cfg.epochs, seed=cfg.seed + k, progress=cfg.progress,
-            layout=cfg.layout, latched=cfg.label_latch, path=cfg.label_path,
+            data, camera=camera, lead=lead, epochs=cfg.warm_epochs if warm else cfg.epochs, seed=cfg.seed + k,
+            progress=cfg.progress, layout=cfg.layout, latched=cfg.label_latch, path=cfg.label_path,
+            net=load_net(out / cfg.head.file) if warm else None,
         )  # fmt: skip
         share = float(brake_labels(data, lead, cfg.label_latch, cfg.label_path).mean())
-        rounds.append({"round": k, "frames": len(data), "target_share": share,
-                       "layout": net.layout, "history": history, "driving": driving})  # fmt: skip
+        rounds.append({"round": k, "frames": len(data), "target_share": share, "layout": net.layout,
+                       "warm_start": warm, "history": history, "driving": driving})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "warm_epochs": cfg.warm_epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
                     "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
                     **cost.totals(), "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip

@@ -45,6 +45,8 @@ def test_wheel_and_sdist_pass_twine_and_hold_only_what_ships(dist: Path):
     assert tops == {"offroad_sim", f"offroad_sim-{offroad_sim.__version__}.dist-info"}, tops
     for shipped in ("offroad_sim/_data/policies/default/model.safetensors",
                     "offroad_sim/_data/policies/policy_default/model.zip",
+                    "offroad_sim/_data/policies/policy_steer/model.zip",
+                    "offroad_sim/_data/policies/policy_steer/brake_head.pt",
                     "offroad_sim/_data/envs/trail_easy.yaml", "offroad_sim/_data/envs/suites/braking.yaml",
                     "offroad_sim/_data/envs/class_maps/rugd.yaml"):  # fmt: skip
         assert shipped in names

@@ -116,6 +116,8 @@ def test_train_steer_refuses_a_missing_or_recurrent_policy_before_recording(tmp_
 def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it():
     from pathlib import Path
 
+    from offroad_sim.resources import policy_dir
+
     folder = Path(__file__).resolve().parents[1] / "policies" / "policy_steer"
     policy = load_policy(folder)
     assert policy.brake_head is not None and policy.brake_head.config.on == 0.925  # between 39187 and 39018
@@ -125,3 +127,4 @@ def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it()
     assert [r["round"] for r in record["rounds"]] == [0, 1, 2, 3]
     assert record["rounds"][0]["driving"]["steer_gap"] > record["rounds"][-1]["driving"]["steer_gap"]
     assert "brake_training" in meta and (folder / "POLICY_CARD.md").exists()
+    assert policy_dir("default") == folder  # it is the shipped policy

@@ -16,4 +16,4 @@ stacks:
   - {name: policy_errors, policy: policies/policy_errors, perception: default, rig: ideal}
   - {name: policy_seg, policy: runs/policy_seg, perception: default, rig: ideal}
   - {name: policy_errors_on_errors, policy: policies/policy_errors, perception: policies/default/error_model_ideal_v1.json, rig: ideal}
-  - {name: policy_default, policy: default, perception: default, rig: ideal}
+  - {name: policy_default, policy: policies/policy_default, perception: default, rig: ideal}

@@ -10,6 +10,6 @@ seeds: "900:910"
 rig: ideal  # measured with exact sensing (0.1.0, before rigs existed)
 stacks:
   - {name: pilot_oracle, perception: oracle}
-  - {name: policy_pred_on_oracle, policy: default, perception: oracle}
+  - {name: policy_pred_on_oracle, policy: policies/policy_default, perception: oracle}
   - {name: policy_oracle_on_pred, policy: policies/policy_oracle_labels, perception: default}
   - {name: policy_oracle_on_oracle, policy: policies/policy_oracle_labels, perception: oracle}

@@ -1,4 +1,4 @@
-# The shipped policy (no shield) on 100 rock_on_trail worlds, 300 steps each (a rock blocks the
+# policies/policy_default (no shield) on 100 rock_on_trail worlds, 300 steps each (a rock blocks the
 # trail: stopping before it is the expected behaviour), seeds 14000-14099 under the default rig;
 # the pilot on the same worlds is in campaign_default_rig_rocks (14000-14299).
 #   offroad-sim evaluate --campaign envs/campaigns/policy_stop_rocks.yaml --out runs/policy_stop_rocks --workers 2
@@ -8,4 +8,4 @@ scenarios: [rock_on_trail]
 seeds: "14000:14100"
 max_steps: 300
 stacks:
-  - {name: policy, policy: default, perception: default}
+  - {name: policy, policy: policies/policy_default, perception: default}

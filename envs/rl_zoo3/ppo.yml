@@ -8,6 +8,9 @@
 # (perception: oracle, default or a checkpoint folder), their history and the vehicle state in the
 # observation. policy_kwargs is evaluated by the zoo: offroad_sim.policy_kwargs() one-hots the class
 # ids (never /255). The same settings as `offroad-sim train-policy` without the warm start.
+# They train the first stage of the shipped policy (policies/policy_default's PPO); its brake head
+# and steering DAgger (offroad-sim train-brake, train-steer) are not the zoo's: see
+# policies/policy_steer/POLICY_CARD.md.
 OffroadSim/TrailNav-v0:
   env_wrapper:
     - offroad_sim.envs.segmentation_obs.SegmentationObservation:

@@ -576,7 +576,8 @@ def _earlier_runs(out: Path) -> dict[str, Any]:
 def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     """Records ``cfg.rounds`` rounds of ``cfg.episodes`` episodes of the base policy on the mix (round 0
     braking on the ground truth, each later round on the previous round's head), fits a head on all
-    rounds so far after each, and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
+    rounds so far after each (from scratch, or with ``cfg.warm_epochs`` from round 1 on starting
+    from the previous round's head in ``cfg.out``), and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
     round whose frames are in ``OUT/frames`` is not recorded again, and one with a fit record
     (``round_K.fit.json``, written after its head) is not fit again; the record's ``wall_s`` adds
     up the runs, ``cpu_s`` their CPU time (this process and its pool workers,

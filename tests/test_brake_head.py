@@ -83,6 +83,8 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"over_speed_command": 0.2}, "brake_head.over_speed_command"),
         ({"hold_still_mps": 0.0}, "brake_head.hold_still_mps"),
         ({"hold_still_mps": "0.3"}, "brake_head.hold_still_mps"),
+        ({"hold_lead_steps": -1}, "brake_head.hold_lead_steps"),
+        ({"hold_lead_steps": True}, "brake_head.hold_lead_steps"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -126,6 +128,31 @@ def test_a_stop_held_at_a_standstill_is_not_released_and_one_in_motion_is():
     assert plain.step(inputs_of(speed=5.0))
     set_probability(net, 0.1)
     assert [plain.step(inputs_of(speed=0.0)) for _ in range(2)] == [True, False]  # without: released
+
+
+def test_the_hold_with_a_lead_holds_a_stop_whose_command_acts_at_a_standstill():
+    net = fixed_net(32, 0.5)
+
+    def drive(lead: float) -> list[bool]:
+        head = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=1, release_steps=2,
+                                              hold_still_mps=0.3, hold_lead_steps=lead))  # fmt: skip
+        out = []
+        # braking hard from 3 m/s: the frames' speeds fall 0.6 m/s a step; the rock leaves the view
+        # (p falls) while the frame's speed is still 1.2 and 0.6 m/s
+        for p, speed in [(0.9, 3.0), (0.9, 2.4), (0.9, 1.8), (0.1, 1.2), (0.1, 0.6), (0.1, 0.1), (0.1, 0.0)]:
+            set_probability(net, p)
+            out.append(head.step(inputs_of(speed=speed)))
+        return out
+
+    assert drive(0.0) == [True] * 4 + [False, False, False]  # the frame's speed: released mid-stop
+    assert drive(2.0) == [True] * 7  # 1.2 - 2 * 0.6 < 0.3: its command acts at a standstill, held
+    assert drive(0.5) == [True] * 4 + [False, False, False]  # 0.9 then 0.3: not yet still, released
+    head = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=1, release_steps=2,
+                                          hold_still_mps=0.3, hold_lead_steps=2.0))  # fmt: skip
+    set_probability(net, 0.9)
+    assert head.step(inputs_of(speed=5.0))
+    set_probability(net, 0.1)
+    assert [head.step(inputs_of(speed=v)) for v in (4.9, 4.8)] == [True, False]  # steady: as without
 
 
 def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():

@@ -582,6 +582,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--hold-still", type=float, default=None, metavar="MPS",
         help="hold a stop the head has brought below this speed [m/s] (no release at a standstill)",
     )  # fmt: skip
+    p.add_argument(
+        "--hold-lead", type=float, default=0.0, metavar="STEPS",
+        help="--hold-still compares the speed extrapolated this many control steps ahead (the command "
+        "acts a latency after its frame's speed); 0: the frame's speed",
+    )  # fmt: skip
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

@@ -14,7 +14,9 @@ braking onset (:mod:`offroad_sim.envs.scoring`). With ``max_speed_mps`` set, it 
 speed (or, with ``over_speed_command`` below 0, drags the brakes lightly): the speed limit the head's
 range allows. With ``hold_still_mps`` set, a stop the head has brought to a standstill is held: at a
 standstill every frame shows the same view, and a rock at the bumper is below it, so a release there
-would rest on no new evidence (the rule the pilot's hazard memory follows, ``min_travel_m``).
+would rest on no new evidence (the rule the pilot's hazard memory follows, ``min_travel_m``). With
+``hold_lead_steps`` it is held from the step whose command will act at a standstill: the speed
+extrapolated over the latency, not the frame's.
 
 Layout 3 (:class:`GridBrakeNet`, :class:`GridInputs`) reads, instead of the image crops, the ground
 the pilot's hazard test sees: this frame's labelled and raised pixels binned on a 0.2 m grid 15 m
@@ -86,6 +88,11 @@ class BrakeHeadConfig:
         hold_still_mps: while braking below this speed [m/s], steps below ``off`` do not count
             towards the release: a stop brought to a standstill holds while the vehicle stands (as the
             pilot's does); None: release as at any speed.
+        hold_lead_steps: the hold compares, instead of the sensed speed, that speed extrapolated this
+            many control steps ahead at its change over the last step [-]. The speed is sensed when the
+            frame is taken and the command acts a latency later: braking hard, the vehicle has
+            stopped while the frame's speed is still above ``hold_still_mps``, and a rock at the
+            bumper, out of view, lets the probability fall then. 0: the sensed speed itself.
         file: the network's weights beside ``policy.json``.
     """
 
@@ -98,6 +105,7 @@ class BrakeHeadConfig:
     max_speed_mps: float | None = None
     over_speed_command: float = 0.0
     hold_still_mps: float | None = None
+    hold_lead_steps: float = 0.0
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -134,6 +142,11 @@ class BrakeHeadConfig:
         h = self.hold_still_mps
         if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float)) or not 0.0 < h <= 2.0):
             raise InputError(f"brake_head.hold_still_mps: expected null or a speed in (0, 2] m/s, got {h!r}")
+        k = self.hold_lead_steps
+        if isinstance(k, bool) or not isinstance(k, (int, float)) or not 0.0 <= k <= 10.0:
+            raise InputError(
+                f"brake_head.hold_lead_steps: expected a number of control steps in [0, 10], got {k!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -470,6 +483,7 @@ class BrakeHead:
         self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
         self._above = self._below = 0
+        self._last_speed: float | None = None
 
     @classmethod
     def load(cls, folder: str | Path, raw: Any, source: str) -> BrakeHead:
@@ -480,6 +494,7 @@ class BrakeHead:
         self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
         self._above = self._below = 0
+        self._last_speed = None
 
     def check_frame(self, camera: Any, where: Any) -> None:
         """Raises InputError when ``camera`` (a :class:`~offroad_sim.geometry.CameraSpec`) is not the
@@ -498,7 +513,9 @@ class BrakeHead:
         p = self.probability = self.net.probability(inputs)
         c = self.config
         speed = float(inputs["speed"][0])
-        if self.braking and c.hold_still_mps is not None and speed < c.hold_still_mps:
+        last, self._last_speed = self._last_speed, speed
+        ahead = speed if last is None else speed + c.hold_lead_steps * (speed - last)
+        if self.braking and c.hold_still_mps is not None and ahead < c.hold_still_mps:
             self._below = 0  # at a standstill: no new evidence, the stop holds
         elif self.braking:
             self._below = self._below + 1 if p < c.off else 0

@@ -480,10 +480,7 @@ class BrakeHead:
 
     def __init__(self, net: BrakeNet | GridBrakeNet, config: BrakeHeadConfig) -> None:
         self.net, self.config = net, config
-        self.braking = self.coasting = self.over_speed = False
-        self.probability = 0.0
-        self._above = self._below = 0
-        self._last_speed: float | None = None
+        self.reset()
 
     @classmethod
     def load(cls, folder: str | Path, raw: Any, source: str) -> BrakeHead:
@@ -494,7 +491,7 @@ class BrakeHead:
         self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
         self._above = self._below = 0
-        self._last_speed = None
+        self._last_speed: float | None = None
 
     def check_frame(self, camera: Any, where: Any) -> None:
         """Raises InputError when ``camera`` (a :class:`~offroad_sim.geometry.CameraSpec`) is not the

@@ -36,3 +36,11 @@ def policy_dir(path_or_default: str | Path) -> Path:
     if str(path_or_default) == "default":
         return data_dir("policies") / DEFAULT_POLICY
     return Path(path_or_default)
+
+
+def policy_record(path_or_default: str | Path) -> str:
+    """``--policy`` as a training record keeps it: ``default`` with the shipped folder it named then
+    (``default`` moves between releases), any other path as given."""
+    if str(path_or_default) == "default":
+        return f"default (policies/{DEFAULT_POLICY})"
+    return str(path_or_default)

@@ -128,3 +128,11 @@ def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it()
     assert record["rounds"][0]["driving"]["steer_gap"] > record["rounds"][-1]["driving"]["steer_gap"]
     assert "brake_training" in meta and (folder / "POLICY_CARD.md").exists()
     assert policy_dir("default") == folder  # it is the shipped policy
+
+
+def test_a_record_says_which_folder_default_named():
+    from offroad_sim.resources import DEFAULT_POLICY, policy_record
+
+    # "default" names another folder after a release changes the shipped policy
+    assert policy_record("default") == f"default (policies/{DEFAULT_POLICY})"
+    assert policy_record("runs/grid_r6_c1") == "runs/grid_r6_c1"

@@ -540,7 +540,7 @@ def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[
     import shutil
 
     from offroad_sim.learn.policy import META_FILE, MODEL_FILE, read_policy_meta
-    from offroad_sim.resources import policy_dir
+    from offroad_sim.resources import policy_dir, policy_record
 
     base = policy_dir(cfg.policy)
     meta = read_policy_meta(base)
@@ -549,7 +549,7 @@ def write_policy_with_head(cfg: BrakeTrainConfig, net: BrakeNet, training: dict[
     if not (out / MODEL_FILE).exists():
         atomic_write(out / MODEL_FILE, lambda p: shutil.copyfile(base / MODEL_FILE, p))
     save_net(net, out / cfg.head.file)
-    meta = {**meta, "stage": "brake_head", "base_policy": cfg.policy, "brake_head": cfg.head.to_dict(),
+    meta = {**meta, "stage": "brake_head", "base_policy": policy_record(cfg.policy), "brake_head": cfg.head.to_dict(),
             "brake_training": training}  # fmt: skip
     write_json(out / META_FILE, meta)
     return out

@@ -142,7 +142,7 @@ def _write_round(cfg: SteerTrainConfig, folder: Path, model, training: dict[str,
     """``folder`` as a policy folder: ``model`` and the base's ``policy.json`` (its brake head and the
     head's weights too) with ``stage`` and ``steer_training``."""
     from offroad_sim.learn.policy import META_FILE, read_policy_meta, save_model
-    from offroad_sim.resources import policy_dir
+    from offroad_sim.resources import policy_dir, policy_record
 
     base = policy_dir(cfg.policy)
     meta = read_policy_meta(base)
@@ -153,7 +153,7 @@ def _write_round(cfg: SteerTrainConfig, folder: Path, model, training: dict[str,
     save_model(model, folder / "model.zip")
     write_json(
         folder / META_FILE,
-        {**meta, "stage": STEER_STAGE, "base_policy": cfg.policy, "steer_training": training},
+        {**meta, "stage": STEER_STAGE, "base_policy": policy_record(cfg.policy), "steer_training": training},
     )
     return folder
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,14 @@ class StoppingCorridor:
         """Half the corridor width [m]."""
         return self.vehicle.width_m / 2.0 + self.margin_m
 
-    def length_m(self, speed_mps: float) -> float:
-        """Corridor length ahead of the front bumper [m] at ``speed_mps``."""
+    def length_m(self, speed_mps: Any) -> Any:
+        """Corridor length ahead of the front bumper [m] at ``speed_mps`` [m/s]: a number, or element
+        by element a numpy array or torch tensor (anything with ``clip(min=...)``)."""
+        if hasattr(speed_mps, "clip") and not isinstance(speed_mps, float):
+            v = speed_mps.clip(min=0.0)
+            return (v * self.reaction_time_s + v * v / (2.0 * self.brake_decel_mps2)).clip(
+                min=self.min_length_m
+            )
         v = max(0.0, float(speed_mps))
         return max(self.min_length_m, v * self.reaction_time_s + v * v / (2.0 * self.brake_decel_mps2))
 

@@ -107,3 +107,19 @@ def test_physics_is_deterministic():
         out.append(sim.data.qpos.copy())
         sim.close()
     assert np.array_equal(out[0], out[1])
+
+
+def test_the_stopping_corridor_is_the_same_length_for_a_number_an_array_and_a_tensor():
+    import torch
+
+    from offroad_sim.vehicle import CORRIDOR
+
+    speeds = np.array([-1.0, 0.0, 2.0, 3.9, 4.0, 7.0, 12.0])  # m/s; below 0 counts as standing
+    one_by_one = [CORRIDOR.length_m(float(v)) for v in speeds]
+    assert (
+        one_by_one[0] == one_by_one[1] == CORRIDOR.min_length_m and one_by_one[-1] == 12.0 * 0.5 + 144.0 / 8.0
+    )
+    np.testing.assert_array_equal(CORRIDOR.length_m(speeds), one_by_one)
+    np.testing.assert_allclose(
+        CORRIDOR.length_m(torch.tensor(speeds)).numpy(), one_by_one, rtol=0, atol=1e-12
+    )

@@ -410,9 +410,7 @@ class GridBrakeNet(nn.Module):
         counts = torch.log1p(g[:, :4]) / math.log(256.0)
         evidence = g[:, 4:5] / EVIDENCE_SCALE
         b = g.shape[0]
-        v = speed.float().clamp(min=0.0)
-        length = torch.clamp(v * CORRIDOR.reaction_time_s + v * v / (2.0 * CORRIDOR.brake_decel_mps2),
-                             min=CORRIDOR.min_length_m)  # fmt: skip
+        length = CORRIDOR.length_m(speed.float())
         xy = self.xy.expand(b, -1, -1, -1)
         beyond = (xy[:, :1] - self.front_m - length[:, :, None, None]) / 5.0
         per = lambda t: t.float()[:, :, None, None].expand(-1, 1, self.nx, self.ny)  # noqa: E731

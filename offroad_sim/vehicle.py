@@ -65,13 +65,10 @@ class StoppingCorridor:
     def length_m(self, speed_mps: Any) -> Any:
         """Corridor length ahead of the front bumper [m] at ``speed_mps`` [m/s]: a number, or element
         by element a numpy array or torch tensor (anything with ``clip(min=...)``)."""
-        if hasattr(speed_mps, "clip") and not isinstance(speed_mps, float):
-            v = speed_mps.clip(min=0.0)
-            return (v * self.reaction_time_s + v * v / (2.0 * self.brake_decel_mps2)).clip(
-                min=self.min_length_m
-            )
-        v = max(0.0, float(speed_mps))
-        return max(self.min_length_m, v * self.reaction_time_s + v * v / (2.0 * self.brake_decel_mps2))
+        array = hasattr(speed_mps, "clip") and not isinstance(speed_mps, float)
+        v = speed_mps.clip(min=0.0) if array else max(0.0, float(speed_mps))
+        raw = v * self.reaction_time_s + v * v / (2.0 * self.brake_decel_mps2)
+        return raw.clip(min=self.min_length_m) if array else max(self.min_length_m, raw)
 
     @property
     def front_offset_m(self) -> float:

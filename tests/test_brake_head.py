@@ -634,3 +634,20 @@ def test_warm_epochs_start_each_later_fit_from_the_previous_head(tmp_path, monke
     with pytest.raises(SystemExit) as refused:
         main(["train-brake", "--policy", str(base), "--warm-epochs", "0", "--out", str(tmp_path / "x")])
     assert refused.value.code == 2 and not (tmp_path / "x").exists()
+
+
+def test_draft_epochs_shorten_every_fit_but_the_last(tmp_path):
+    base = constant_policy(tmp_path / "gas", ObservationSpec(size_px=16, frames=1), steer=0.0, throttle=0.6)
+    out = tmp_path / "draft"
+    assert main(["train-brake", "--policy", str(base), "--perception", "oracle", "--mix", "rock_on_trail",
+                 "--seeds", "30000:30010", "--episodes", "1", "--rounds", "3", "--epochs", "2",
+                 "--draft-epochs", "1", "--workers", "1", "--camera-px", "64", "--out", str(out)]) == 0  # fmt: skip
+    training = json.loads((out / META_FILE).read_text())["brake_training"]
+    assert training["draft_epochs"] == 1
+    # rounds 0 and 1 only drive the next recording; round 2's head is the one written, with --epochs
+    assert [len(r["history"]) for r in training["rounds"]] == [1, 1, 2]
+    assert [r["epochs"] for r in training["rounds"]] == [1, 1, 2]
+    assert [r["warm_start"] for r in training["rounds"]] == [False, False, False]
+    refused = main(["train-brake", "--policy", str(base), "--warm-epochs", "1", "--draft-epochs", "1",
+                    "--out", str(tmp_path / "x")])  # fmt: skip
+    assert refused == 2 and not (tmp_path / "x").exists()

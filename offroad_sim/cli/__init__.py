@@ -537,6 +537,12 @@ def build_parser() -> argparse.ArgumentParser:
         "with every round)",
     )  # fmt: skip
     p.add_argument(
+        "--draft-epochs", type=_positive_int, default=None, metavar="E",
+        help="train the fits before the last round's E epochs from scratch (their heads only drive the "
+        "next round's recording); the last round's fit, the head the run writes, trains --epochs "
+        "(default: every fit --epochs; not with --warm-epochs)",
+    )  # fmt: skip
+    p.add_argument(
         "--layout", type=int, choices=(1, 2, 3), default=2,
         help="the head's network: 2 (image crops, the default), 1 (the first head's), 3 (the ground grid "
         "and hazard-memory evidence the pilot's hazard test builds)",

@@ -249,7 +249,7 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
         out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,
         rig=args.rig, mix=args.mix,
         seeds=(seeds.start, seeds.stop), episodes=args.episodes, rounds=args.rounds, epochs=args.epochs,
-        warm_epochs=args.warm_epochs, workers=args.workers, camera_px=args.camera_px, seed=args.seed, layout=args.layout, label_margin_m=args.label_margin, label_latch=args.label_latch, label_path=args.label_path, head=head, command="offroad-sim " + " ".join(args.argv),
+        warm_epochs=args.warm_epochs, draft_epochs=args.draft_epochs, workers=args.workers, camera_px=args.camera_px, seed=args.seed, layout=args.layout, label_margin_m=args.label_margin, label_latch=args.label_latch, label_path=args.label_path, head=head, command="offroad-sim " + " ".join(args.argv),
     )  # fmt: skip
     result = train_brake(cfg)
     print(f"wrote {result['out']} ({result['rounds'][-1]['frames']} frames)")

@@ -494,6 +494,7 @@ class BrakeTrainConfig:
     rounds: int = 2
     epochs: int = 8
     warm_epochs: int | None = None
+    draft_epochs: int | None = None
     workers: int = 2
     camera_px: int = 128
     seed: int = 0
@@ -508,9 +509,12 @@ class BrakeTrainConfig:
 
     def __post_init__(self) -> None:
         check_rounds_and_seeds(self)
-        w = self.warm_epochs
-        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
-            raise InputError(f"--warm-epochs: expected null or a whole number >= 1, got {w!r}")
+        for flag, w in (("--warm-epochs", self.warm_epochs), ("--draft-epochs", self.draft_epochs)):
+            if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+                raise InputError(f"{flag}: expected null or a whole number >= 1, got {w!r}")
+        if self.warm_epochs is not None and self.draft_epochs is not None:
+            raise InputError("--warm-epochs and --draft-epochs: give one of them (a warm fit's epochs are "
+                             "--warm-epochs already)")  # fmt: skip
         m = self.label_margin_m
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= 1.0):
             raise InputError(f"--label-margin: expected null or a margin in [0, 1] m, got {m!r}")
@@ -577,7 +581,9 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
     """Records ``cfg.rounds`` rounds of ``cfg.episodes`` episodes of the base policy on the mix (round 0
     braking on the ground truth, each later round on the previous round's head), fits a head on all
     rounds so far after each (from scratch, or with ``cfg.warm_epochs`` from round 1 on starting
-    from the previous round's head in ``cfg.out``), and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
+    from the previous round's head in ``cfg.out``; ``cfg.draft_epochs``: the fits before the last
+    round's, whose heads only drive the next round's recording, train that many epochs from scratch,
+    the last ``cfg.epochs``), and writes ``cfg.out`` as a policy folder. Resumed (``--resume``), a
     round whose frames are in ``OUT/frames`` is not recorded again, and one with a fit record
     (``round_K.fit.json``, written after its head) is not fit again; the record's ``wall_s`` adds
     up the runs, ``cpu_s`` their CPU time (this process and its pool workers,
@@ -633,19 +639,21 @@ def train_brake(cfg: BrakeTrainConfig) -> dict[str, Any]:
             continue
         data = BrakeFrames.concat(parts)
         warm = cfg.warm_epochs is not None and k > 0
+        draft = cfg.draft_epochs is not None and k < cfg.rounds - 1
+        epochs = cfg.warm_epochs if warm else cfg.draft_epochs if draft else cfg.epochs
         net, history = fit(
-            data, camera=camera, lead=lead, epochs=cfg.warm_epochs if warm else cfg.epochs, seed=cfg.seed + k,
+            data, camera=camera, lead=lead, epochs=epochs, seed=cfg.seed + k,
             progress=cfg.progress, layout=cfg.layout, latched=cfg.label_latch, path=cfg.label_path,
             net=load_net(out / cfg.head.file) if warm else None,
         )  # fmt: skip
         share = float(brake_labels(data, lead, cfg.label_latch, cfg.label_path).mean())
         rounds.append({"round": k, "frames": len(data), "target_share": share, "layout": net.layout,
-                       "warm_start": warm, "history": history, "driving": driving})  # fmt: skip
+                       "warm_start": warm, "epochs": epochs, "history": history, "driving": driving})  # fmt: skip
         last = next(h for h in history if h.get("kept"))["val"]
         tqdm.write(f"brake head round {k}: {len(data)} frames ({rounds[-1]['target_share']:.1%} brake), val "
                    + ", ".join(f"p>={r['threshold']:g}: recall {r['recall']:.3f} fp {r['false_positive_rate']:.4f}" for r in last))  # fmt: skip
         training = {"mix": mix.to_dict(), "seeds": f"{cfg.seeds[0]}:{cfg.seeds[1]}", "episodes_per_round": cfg.episodes,
-                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "warm_epochs": cfg.warm_epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
+                    "rounds": rounds, "perception": cfg.perception, "perception_config": cfg.perception_config, "rig": cfg.rig, "lead_steps": lead, "epochs": cfg.epochs, "warm_epochs": cfg.warm_epochs, "draft_epochs": cfg.draft_epochs, "label_margin_m": cfg.label_margin_m, "label_latch": cfg.label_latch, "label_path": cfg.label_path,
                     "latch": {"margin_m": LATCH_MARGIN_M, "tolerance_m": LATCH_TOLERANCE_M, "min_speed_mps": LATCH_MIN_SPEED_MPS} if cfg.label_latch else None,
                     **cost.totals(), "command": cfg.command,
                     "earlier_commands": before["commands"]}  # fmt: skip

@@ -25,7 +25,7 @@ def data_dir(name: str) -> Path:
     raise FileNotFoundError(f"offroad-sim data folder {name!r} not found (looked in {packaged} and {source})")
 
 
-DEFAULT_POLICY = "policy_steer"  # folder of the shipped policy under policies/
+DEFAULT_POLICY = "policy_stop"  # folder of the shipped policy under policies/
 POLICY_MODEL_FILE = "model.zip"  # the stable-baselines3 save in a policy folder
 POLICY_META_FILE = "policy.json"  # what a policy folder holds and how it was made
 POLICY_HEAD_FILE = "brake_head.pt"  # a learned brake head's weights (``policy.json``'s ``brake_head.file``)

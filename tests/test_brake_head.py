@@ -85,6 +85,8 @@ def inputs_of(h: int = 24, w: int = 24, speed: float = 3.0) -> dict[str, np.ndar
         ({"hold_still_mps": "0.3"}, "brake_head.hold_still_mps"),
         ({"hold_lead_steps": -1}, "brake_head.hold_lead_steps"),
         ({"hold_lead_steps": True}, "brake_head.hold_lead_steps"),
+        ({"release_coast_steps": -1}, "brake_head.release_coast_steps"),
+        ({"release_coast_steps": 2.5}, "brake_head.release_coast_steps"),
         ({"threshold": 0.5}, "brake_head.threshold: unknown key"),
         ("yes", "expected a mapping"),
     ],
@@ -153,6 +155,27 @@ def test_the_hold_with_a_lead_holds_a_stop_whose_command_acts_at_a_standstill():
     assert head.step(inputs_of(speed=5.0))
     set_probability(net, 0.1)
     assert [head.step(inputs_of(speed=v)) for v in (4.9, 4.8)] == [True, False]  # steady: as without
+
+
+def test_after_a_release_the_vehicle_coasts_for_release_coast_steps():
+    net = fixed_net(32, 0.5)
+
+    def drive(coast: int) -> list[tuple[bool, float]]:
+        head = BrakeHead(net, BrakeHeadConfig(on=0.6, off=0.3, confirm_steps=1, release_steps=2,
+                                              release_coast_steps=coast))  # fmt: skip
+        out = []
+        for p in [0.9, 0.9, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.9, 0.1, 0.1, 0.1]:
+            set_probability(net, p)
+            head.step(inputs_of(speed=2.0))
+            out.append((head.braking, head.command(0.7)))
+        return out
+
+    braked, released = (True, -1.0), (False, 0.7)
+    # braking, one step below `off`, released on the second: the policy's throttle at once
+    assert drive(0) == [braked] * 3 + [released] * 5 + [braked] * 2 + [released] * 2
+    # with 3: the release step and two more coast (command at most 0), then the policy's throttle;
+    # a new stop ends the coast, and its release starts another
+    assert drive(3) == [braked] * 3 + [(False, 0.0)] * 3 + [released] * 2 + [braked] * 2 + [(False, 0.0)] * 2
 
 
 def test_caution_coasts_below_braking_and_leaves_the_command_alone_elsewhere():

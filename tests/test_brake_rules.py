@@ -101,3 +101,10 @@ def test_record_then_sweep_write_traces_a_table_and_a_plot(tmp_path):
     assert len(rules) == len(brake_rules.RULES) and all(r["rocks"] == 1 for r in rules)
     assert (tmp_path / "sweep" / "tradeoff.png").stat().st_size > 0
     assert "| 2 in a row >= 0.9 |" in (tmp_path / "sweep" / "rules.md").read_text()
+    assert (
+        brake_rules.main(["plot", str(tmp_path / "one.png"), str(out), "--seed", "30003", "--until", "2"])
+        == 0
+    )
+    assert (tmp_path / "one.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert brake_rules.main(["plot", str(tmp_path / "none.png"), str(out), "--seed", "1"]) == 2
+    assert not (tmp_path / "none.png").exists()

@@ -17,7 +17,7 @@ import pytest
 import offroad_sim
 
 ROOT = Path(__file__).resolve().parent.parent
-WHEEL_MAX_MB = 30.0  # 13 MB in 0.2.0, 25.7 MB with policy_steer (2026-12-24): most of it the shipped weights
+WHEEL_MAX_MB = 30.0  # 13 MB in 0.2.0, 25.7 MB with policy_steer (2026-12-24), 28.8 MB with policy_stop (2026-12-25): most of it weights
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +45,9 @@ def test_wheel_and_sdist_pass_twine_and_hold_only_what_ships(dist: Path):
     assert tops == {"offroad_sim", f"offroad_sim-{offroad_sim.__version__}.dist-info"}, tops
     for shipped in ("offroad_sim/_data/policies/default/model.safetensors",
                     "offroad_sim/_data/policies/policy_default/model.zip",
+                    "offroad_sim/_data/policies/policy_stop/model.zip",
+                    "offroad_sim/_data/policies/policy_stop/brake_head.pt",
                     "offroad_sim/_data/policies/policy_steer/model.zip",
-                    "offroad_sim/_data/policies/policy_steer/brake_head.pt",
                     "offroad_sim/_data/envs/trail_easy.yaml", "offroad_sim/_data/envs/suites/braking.yaml",
                     "offroad_sim/_data/envs/class_maps/rugd.yaml"):  # fmt: skip
         assert shipped in names

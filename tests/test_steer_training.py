@@ -118,16 +118,21 @@ def test_the_shipped_steering_policy_loads_with_its_head_and_says_what_made_it()
 
     from offroad_sim.resources import policy_dir
 
-    folder = Path(__file__).resolve().parents[1] / "policies" / "policy_steer"
+    folder = Path(__file__).resolve().parents[1] / "policies" / "policy_stop"
     policy = load_policy(folder)
-    assert policy.brake_head is not None and policy.brake_head.config.on == 0.925  # between 39187 and 39018
+    head = policy.brake_head.config
+    assert head.on == 0.925 and head.hold_lead_steps == 2 and head.release_coast_steps == 10
     meta = json.loads((folder / META_FILE).read_text())
     record = meta["steer_training"]
     assert meta["stage"] == "steer_dagger" and record["command"].startswith("offroad-sim train-steer ")
     assert [r["round"] for r in record["rounds"]] == [0, 1, 2, 3]
     assert record["rounds"][0]["driving"]["steer_gap"] > record["rounds"][-1]["driving"]["steer_gap"]
-    assert "brake_training" in meta and (folder / "POLICY_CARD.md").exists()
+    brake = meta["brake_training"]
+    assert brake["draft_epochs"] == 3 and [r["epochs"] for r in brake["rounds"]] == [3, 3, 3, 3, 3, 6]
+    assert (folder / "POLICY_CARD.md").exists()
     assert policy_dir("default") == folder  # it is the shipped policy
+    sibling = load_policy(folder.parent / "policy_steer")  # the shipped policy before it, kept
+    assert sibling.brake_head.config.release_coast_steps == 0 and sibling.brake_head.config.on == 0.925
 
 
 def test_a_record_says_which_folder_default_named():

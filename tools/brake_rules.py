@@ -3,6 +3,7 @@ and the braking suite, and decision rules over that probability's recent history
 
     MUJOCO_GL=egl python tools/brake_rules.py record POLICY OUT.jsonl [--rocks A:B[,C:D]] [--trails A:B] [--suite]
     python tools/brake_rules.py sweep OUT_DIR TRACES.jsonl [TRACES.jsonl ...]
+    python tools/brake_rules.py plot OUT.png TRACES.jsonl [TRACES.jsonl ...] [--seed S]
 
 ``record`` drives the policy folder (its ``brake_head`` as written; perception ``default``, the
 default rig) and writes one JSON line per episode or suite case: per control step the time [s],
@@ -26,6 +27,10 @@ a hazard. Per rule it counts:
 
 Writes ``rules.json``, ``rules.md`` and ``tradeoff.png`` into OUT_DIR. What the rules give after
 their first onset (a release, a second stop) is not predicted: drive the chosen rule to see it.
+
+``plot`` draws one recorded episode of each traces file (the one with ``--seed``, else the first)
+side by side: speed, the head's probability, the steps it braked and those the scorer's corridor
+held a hazard, over time; its collisions marked.
 """
 
 from __future__ import annotations
@@ -307,6 +312,50 @@ def sweep(args) -> int:
     return 0
 
 
+def plot(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from offroad_sim.io import save_figure
+
+    picked = []
+    for path in args.traces:
+        episodes = [e for e in load_traces([path]) if e["kind"] != "case"]
+        if args.seed is not None:
+            episodes = [e for e in episodes if e["seed"] == args.seed]
+        if not episodes:
+            print(f"plot: {path}: no episode" + (f" of seed {args.seed}" if args.seed is not None else ""),
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        picked.append((Path(path).stem, episodes[0]))
+    fig, axes = plt.subplots(2, len(picked), figsize=(5.5 * len(picked), 5), sharex=True, squeeze=False)
+    for col, (name, e) in enumerate(picked):
+        tr = e["trace"]
+        t, speed, hazard, p, braking = tr[:, 0], tr[:, 1], tr[:, 2] > 0, tr[:, 4], tr[:, 5] > 0
+        top, bottom = axes[0, col], axes[1, col]
+        top.plot(t, speed, color="k", lw=1.2)
+        top.fill_between(t, 0, speed.max() * 1.05, where=braking, color="tab:red", alpha=0.2, step="mid",
+                         label="head brakes")  # fmt: skip
+        for kind, when in e["events"]:
+            if kind == "collision":
+                top.axvline(when, color="tab:red", lw=2, label="collision")
+        top.set_ylabel("speed [m/s]")
+        top.set_title(f"{name}: {e['scenario']} {e['seed']}", fontsize=9)
+        top.legend(fontsize=7, loc="upper right")
+        bottom.plot(t, p, color="tab:blue", lw=1.2, label="head's probability")
+        bottom.fill_between(t, 0, 1, where=hazard, color="tab:orange", alpha=0.25, step="mid",
+                            label="hazard in the scorer's corridor")  # fmt: skip
+        bottom.set_ylim(0, 1)
+        bottom.set_xlim(0, args.until if args.until is not None else max(t.max(), 1.0))
+        bottom.set_xlabel("time [s]")
+        bottom.legend(fontsize=7, loc="upper right")
+    save_figure(args.out, fig)
+    print(f"{len(picked)} episodes -> {args.out}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -321,8 +370,17 @@ def main(argv=None) -> int:
     s = sub.add_parser("sweep")
     s.add_argument("out_dir")
     s.add_argument("traces", nargs="+")
+    g = sub.add_parser("plot")
+    g.add_argument("out")
+    g.add_argument("traces", nargs="+")
+    g.add_argument(
+        "--seed", type=int, default=None, help="the episode of this world seed (default: the first)"
+    )
+    g.add_argument(
+        "--until", type=float, default=None, help="the time axis ends here [s] (default: the episode's end)"
+    )
     args = parser.parse_args(argv)
-    return record(args) if args.cmd == "record" else sweep(args)
+    return {"record": record, "sweep": sweep, "plot": plot}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@
 # ids (never /255). The same settings as `offroad-sim train-policy` without the warm start.
 # They train the first stage of the shipped policy (policies/policy_default's PPO); its brake head
 # and steering DAgger (offroad-sim train-brake, train-steer) are not the zoo's: see
-# policies/policy_steer/POLICY_CARD.md.
+# policies/policy_stop/POLICY_CARD.md.
 OffroadSim/TrailNav-v0:
   env_wrapper:
     - offroad_sim.envs.segmentation_obs.SegmentationObservation:

@@ -593,6 +593,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="--hold-still compares the speed extrapolated this many control steps ahead (the command "
         "acts a latency after its frame's speed); 0: the frame's speed",
     )  # fmt: skip
+    p.add_argument(
+        "--release-coast", type=int, default=0, metavar="STEPS",
+        help="after the head releases a stop, coast (throttle at most 0) this many control steps; 0: none",
+    )  # fmt: skip
     p.add_argument("--workers", type=_positive_int, default=2, help="recording worker processes")
     p.add_argument(
         "--camera-px", type=_camera_px, default=128, help="camera size [px]; the head drives at this size"

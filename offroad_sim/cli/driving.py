@@ -244,6 +244,7 @@ def _cmd_train_brake(args: argparse.Namespace) -> int:
         over_speed_command=args.over_speed_command,
         hold_still_mps=args.hold_still,
         hold_lead_steps=args.hold_lead,
+        release_coast_steps=args.release_coast,
     )
     cfg = BrakeTrainConfig(
         out=out, policy=args.policy, perception=args.perception, perception_config=args.perception_config,

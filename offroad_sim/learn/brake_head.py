@@ -16,7 +16,9 @@ range allows. With ``hold_still_mps`` set, a stop the head has brought to a stan
 standstill every frame shows the same view, and a rock at the bumper is below it, so a release there
 would rest on no new evidence (the rule the pilot's hazard memory follows, ``min_travel_m``). With
 ``hold_lead_steps`` it is held from the step whose command will act at a standstill: the speed
-extrapolated over the latency, not the frame's.
+extrapolated over the latency, not the frame's. With ``release_coast_steps`` the vehicle coasts for a
+while after a release: the head's label is the corridor at the vehicle's speed, so braking for a rock
+it lets go before the stop, and the policy would accelerate towards the rock again.
 
 Layout 3 (:class:`GridBrakeNet`, :class:`GridInputs`) reads, instead of the image crops, the ground
 the pilot's hazard test sees: this frame's labelled and raised pixels binned on a 0.2 m grid 15 m
@@ -93,6 +95,11 @@ class BrakeHeadConfig:
             frame is taken and the command acts a latency later: braking hard, the vehicle has
             stopped while the frame's speed is still above ``hold_still_mps``, and a rock at the
             bumper, out of view, lets the probability fall then. 0: the sensed speed itself.
+        release_coast_steps: after a release the command is at most 0 (the vehicle coasts) for this
+            many control steps [-]. The head's label is the scorer's corridor, whose length falls
+            with the speed: braking for a rock, the rock leaves the corridor before the vehicle
+            stops, the probability falls, and the policy accelerates towards it again. Coasting,
+            the vehicle comes on at the speed it was let go at. 0: the policy's command at once.
         file: the network's weights beside ``policy.json``.
     """
 
@@ -106,6 +113,7 @@ class BrakeHeadConfig:
     over_speed_command: float = 0.0
     hold_still_mps: float | None = None
     hold_lead_steps: float = 0.0
+    release_coast_steps: int = 0
     file: str = HEAD_FILE
 
     def __post_init__(self) -> None:
@@ -119,6 +127,9 @@ class BrakeHeadConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 50:
                 raise InputError(f"brake_head.{name}: expected a whole number in 1..50, got {v!r}")
+        v = self.release_coast_steps
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 200:
+            raise InputError(f"brake_head.release_coast_steps: expected a whole number in 0..200, got {v!r}")
         b = self.brake
         if isinstance(b, bool) or not isinstance(b, (int, float)) or not -1.0 <= b <= -0.2:
             raise InputError(f"brake_head.brake: expected a number in [-1, -0.2], got {b!r}")
@@ -488,7 +499,7 @@ class BrakeHead:
     def reset(self) -> None:
         self.braking = self.coasting = self.over_speed = False
         self.probability = 0.0
-        self._above = self._below = 0
+        self._above = self._below = self._coast_left = 0
         self._last_speed: float | None = None
 
     def check_frame(self, camera: Any, where: Any) -> None:
@@ -515,14 +526,16 @@ class BrakeHead:
         elif self.braking:
             self._below = self._below + 1 if p < c.off else 0
             if self._below >= c.release_steps:
-                self.braking, self._above = False, 0
+                self.braking, self._above, self._coast_left = False, 0, c.release_coast_steps + 1
         else:
             self._above = self._above + 1 if p >= c.on else 0
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
         too_fast = c.max_speed_mps is not None and speed > c.max_speed_mps
+        self._coast_left = 0 if self.braking else max(self._coast_left - 1, 0)
         self.over_speed = not self.braking and too_fast
-        self.coasting = not self.braking and (too_fast or (c.caution is not None and p >= c.caution))
+        unsure = c.caution is not None and p >= c.caution
+        self.coasting = not self.braking and (too_fast or unsure or self._coast_left > 0)
         return self.braking
 
     def command(self, throttle_brake: float) -> float:

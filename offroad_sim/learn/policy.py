@@ -3,7 +3,10 @@ braking shield.
 
 A policy folder holds ``model.zip`` (a stable-baselines3 save), ``policy.json`` (algorithm,
 observation spec, the perception it was trained on, training budget, metrics, the command that made
-it, and optionally ``action: {brake_deadband}``, see :func:`apply_brake_deadband`) and a card. ``default`` is the shipped policy, ``policies/policy_steer`` (a brake head beside the network; ``policies/policy_default``, the network it was trained from, was the shipped policy before it).
+it, and optionally ``action: {brake_deadband}``, see :func:`apply_brake_deadband`) and a card. ``default`` is
+the shipped policy, ``policies/policy_stop`` (a brake head beside the network;
+``policies/policy_steer``, a sibling of the same recipe, and before it ``policies/policy_default``, the
+network both were trained from, were the shipped policy before it).
 
 The shield (``shield=True``): the pilot's traversability estimate and hazard memory run beside the
 policy on the same segmentation; while they hold a confirmed hazard in the stopping corridor the

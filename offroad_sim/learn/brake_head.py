@@ -123,13 +123,14 @@ class BrakeHeadConfig:
                 raise InputError(f"brake_head.{name}: expected a probability in (0, 1), got {v!r}")
         if self.off > self.on:
             raise InputError(f"brake_head.off: expected at most on ({self.on}), got {self.off}")
-        for name in ("confirm_steps", "release_steps"):
+        for name, lo, hi in (
+            ("confirm_steps", 1, 50),
+            ("release_steps", 1, 50),
+            ("release_coast_steps", 0, 200),
+        ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 50:
-                raise InputError(f"brake_head.{name}: expected a whole number in 1..50, got {v!r}")
-        v = self.release_coast_steps
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 200:
-            raise InputError(f"brake_head.release_coast_steps: expected a whole number in 0..200, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise InputError(f"brake_head.{name}: expected a whole number in {lo}..{hi}, got {v!r}")
         b = self.brake
         if isinstance(b, bool) or not isinstance(b, (int, float)) or not -1.0 <= b <= -0.2:
             raise InputError(f"brake_head.brake: expected a number in [-1, -0.2], got {b!r}")
@@ -526,16 +527,17 @@ class BrakeHead:
         elif self.braking:
             self._below = self._below + 1 if p < c.off else 0
             if self._below >= c.release_steps:
-                self.braking, self._above, self._coast_left = False, 0, c.release_coast_steps + 1
+                self.braking, self._above, self._coast_left = False, 0, c.release_coast_steps
         else:
             self._above = self._above + 1 if p >= c.on else 0
             if self._above >= c.confirm_steps:
                 self.braking, self._below = True, 0
         too_fast = c.max_speed_mps is not None and speed > c.max_speed_mps
-        self._coast_left = 0 if self.braking else max(self._coast_left - 1, 0)
+        after_release = not self.braking and self._coast_left > 0  # the release step counts as the first
+        self._coast_left = self._coast_left - 1 if after_release else 0
         self.over_speed = not self.braking and too_fast
         unsure = c.caution is not None and p >= c.caution
-        self.coasting = not self.braking and (too_fast or unsure or self._coast_left > 0)
+        self.coasting = not self.braking and (too_fast or unsure or after_release)
         return self.braking
 
     def command(self, throttle_brake: float) -> float:
